@@ -1,0 +1,318 @@
+"""FastSAC: SAC with a distributional (C51) twin critic, tuned for many parallel envs (Holosoma/FastTD3 style).
+
+One implementation for CPU and CUDA: bf16 autocast is used on CUDA only, and `compile` optionally wraps the
+loss functions in torch.compile.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import math
+import warnings
+from dataclasses import dataclass, replace
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from gaitspan.algos.networks import DistributionalCritic, GaussianActor, polyak_update, project_categorical
+from gaitspan.algos.normalizer import EmpiricalNormalizer
+from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
+from gaitspan.algos.symmetry import SymmetryAugmenter
+
+
+@dataclass
+class FastSACConfig:
+    """FastSAC hyper-parameters. Defaults are the paper's (`fastsac_preset("paper")`)."""
+
+    # networks
+    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    critic_hidden_dims: tuple[int, ...] = (768, 384, 192)
+    layer_norm: bool = True
+    num_critics: int = 2
+    num_atoms: int = 101
+    v_min: float = -20.0
+    v_max: float = 20.0
+    log_std_min: float = -5.0
+    log_std_max: float = 0.0
+    # optimisation (AdamW for actor, critic and log alpha)
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    weight_decay: float = 1e-3
+    adam_betas: tuple[float, float] = (0.9, 0.95)
+    max_grad_norm: float = 0.0  # 0 disables clipping
+    batch_size: int = 8192  # transitions per gradient step, before symmetry doubling
+    num_updates_per_step: int = 8  # critic gradient steps per vectorised env step
+    policy_frequency: int = 4  # one actor (and nothing else) step every this many critic steps
+    gamma: float = 0.97
+    tau: float = 0.125  # Polyak factor of the target critics, applied after every critic step
+    # entropy
+    alpha_init: float = 1e-3
+    autotune_alpha: bool = True
+    target_entropy_per_action: float = 0.0  # target entropy = num_actions * this (Holosoma: 0)
+    # data
+    buffer_size_per_env: int = 1024
+    learning_starts: int = 10  # env steps collected before the first update
+    obs_normalization: bool = True
+    obs_clip: float = 10.0
+    use_symmetry: bool = True  # only if the env provides mirror functions
+    # speed
+    bf16: bool = True  # autocast in bf16 on CUDA; ignored on CPU
+    compile: bool = False
+
+
+def fastsac_preset(name: str) -> FastSACConfig:
+    """`paper`: the paper's setup (meant for 4096 envs on a GPU).
+
+    `cpu`: for a 2-core machine with ~64-256 envs: smaller networks (actor 256-128-64, critic 384-192-96),
+    batch 2048, 2 critic steps per env step with an actor step every 2 (one actor step per env step, the
+    paper's actor/critic ratio of 1:4 becomes 1:2 so the few updates still move the policy). All other
+    values as in the paper.
+    """
+    if name == "paper":
+        return FastSACConfig()
+    if name == "cpu":
+        return replace(
+            FastSACConfig(),
+            actor_hidden_dims=(256, 128, 64),
+            critic_hidden_dims=(384, 192, 96),
+            batch_size=2048,
+            num_updates_per_step=2,
+            policy_frequency=2,
+        )
+    raise ValueError(f"unknown FastSAC preset {name!r} (choose 'paper' or 'cpu')")
+
+
+def _log_one_minus_tanh_sq(u: torch.Tensor) -> torch.Tensor:
+    """log(1 - tanh(u)^2) without the cancellation near |u| large."""
+    return 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+
+
+class FastSAC:
+    """Agent: networks, optimisers, normalisers, and the update rule. Owns no env and no buffer."""
+
+    def __init__(
+        self,
+        num_obs: int,
+        num_priv_obs: int,
+        num_actions: int,
+        cfg: FastSACConfig,
+        device: torch.device | str = "cpu",
+        action_low: torch.Tensor | None = None,
+        action_high: torch.Tensor | None = None,
+        actor: nn.Module | None = None,
+        symmetry: SymmetryAugmenter | None = None,
+    ) -> None:
+        self.cfg, self.device = cfg, torch.device(device)
+        self.num_obs, self.num_priv_obs, self.num_actions = num_obs, num_priv_obs, num_actions
+        low = torch.full((num_actions,), -1.0) if action_low is None else torch.as_tensor(action_low).float()
+        high = torch.full((num_actions,), 1.0) if action_high is None else torch.as_tensor(action_high).float()
+        self.action_low, self.action_high = low.to(self.device), high.to(self.device)
+        self.action_scale = (self.action_high - self.action_low) / 2
+        self.action_bias = (self.action_high + self.action_low) / 2
+        self.symmetry = symmetry if cfg.use_symmetry else None
+
+        self.actor = (
+            actor
+            if actor is not None
+            else GaussianActor(
+                num_obs, num_actions, cfg.actor_hidden_dims, cfg.layer_norm, cfg.log_std_min, cfg.log_std_max
+            )
+        ).to(self.device)
+        self.critic = DistributionalCritic(
+            num_priv_obs, num_actions, cfg.critic_hidden_dims, cfg.num_atoms, cfg.v_min, cfg.v_max,
+            cfg.num_critics, cfg.layer_norm,
+        ).to(self.device)
+        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.obs_normalizer = EmpiricalNormalizer(num_obs, clip=cfg.obs_clip).to(self.device)
+        self.priv_obs_normalizer = EmpiricalNormalizer(num_priv_obs, clip=cfg.obs_clip).to(self.device)
+        self.log_alpha = torch.tensor(math.log(cfg.alpha_init), device=self.device, requires_grad=True)
+        self.target_entropy = cfg.target_entropy_per_action * num_actions
+
+        fused = self.device.type == "cuda"  # fused AdamW kernels exist for CUDA only
+        opt = dict(weight_decay=cfg.weight_decay, betas=cfg.adam_betas, fused=fused)
+        self.actor_optimizer = torch.optim.AdamW(self.actor.parameters(), lr=cfg.actor_lr, **opt)
+        self.critic_optimizer = torch.optim.AdamW(self.critic.parameters(), lr=cfg.critic_lr, **opt)
+        # No weight decay on log alpha: it would pull alpha towards 1 regardless of the entropy target.
+        self.alpha_optimizer = torch.optim.AdamW(
+            [self.log_alpha], lr=cfg.alpha_lr, weight_decay=0.0, betas=cfg.adam_betas, fused=fused
+        )
+        self.num_critic_updates = 0
+        self._last_actor_metrics = {
+            "actor_loss": torch.zeros((), device=self.device),
+            "entropy": torch.zeros((), device=self.device),
+        }
+        self._use_bf16 = cfg.bf16 and self.device.type == "cuda"
+        self._critic_loss_fn = torch.compile(self._critic_loss) if cfg.compile else self._critic_loss
+        self._actor_loss_fn = torch.compile(self._actor_loss) if cfg.compile else self._actor_loss
+
+    @classmethod
+    def from_env(cls, env, cfg: FastSACConfig, actor: nn.Module | None = None) -> FastSAC:
+        """Build from the rsl_rl-like env interface (sizes, device, optional action bounds and mirror fns)."""
+        bounds = getattr(env, "action_bounds", None)
+        low, high = bounds if bounds is not None else (None, None)
+        symmetry = SymmetryAugmenter.from_env(env) if cfg.use_symmetry else None
+        if cfg.use_symmetry and symmetry is None:
+            warnings.warn("use_symmetry is set but the env has no mirror_obs/mirror_priv_obs/mirror_actions: off")
+        return cls(env.num_obs, env.num_privileged_obs, env.num_actions, cfg, env.device, low, high, actor, symmetry)
+
+    def make_replay_buffer(self, num_envs: int) -> ReplayBuffer:
+        return ReplayBuffer(
+            num_envs, self.cfg.buffer_size_per_env, self.num_obs, self.num_priv_obs, self.num_actions, self.device
+        )
+
+    # ---------------------------------------------------------------- acting
+    def _autocast(self):
+        if self._use_bf16:
+            return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def _sample(self, obs_normalised: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Squashed-Gaussian action in raw units and its log-probability (B,)."""
+        out = self.actor(obs_normalised)
+        mean = out[0].float()
+        log_std = out[1].float().clamp(self.cfg.log_std_min, self.cfg.log_std_max)
+        noise = torch.zeros_like(mean) if deterministic else torch.randn_like(mean)
+        pre_tanh = mean + log_std.exp() * noise
+        squashed = torch.tanh(pre_tanh)
+        if len(out) > 2:  # composed actor: deterministic offset + stochastic residual
+            actions = torch.maximum(torch.minimum(out[2].float() + self.action_scale * squashed, self.action_high),
+                                    self.action_low)
+        else:
+            actions = self.action_bias + self.action_scale * squashed
+        gaussian_log_prob = -0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)
+        log_prob = (gaussian_log_prob - _log_one_minus_tanh_sq(pre_tanh) - self.action_scale.log()).sum(-1)
+        return actions, log_prob
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """Actions (N, A) in raw env units for raw observations (normalised here, stats not updated)."""
+        with self._autocast():
+            actions, _ = self._sample(self._normalize_obs(obs), deterministic)
+        return actions
+
+    def explore(self, obs: torch.Tensor) -> torch.Tensor:
+        """Stochastic actions for data collection."""
+        return self.act(obs, deterministic=False)
+
+    @torch.no_grad()
+    def observe(self, obs: torch.Tensor, priv_obs: torch.Tensor) -> None:
+        """Update the running normalisers with freshly collected observations."""
+        if self.cfg.obs_normalization:
+            self.obs_normalizer.update(obs)
+            self.priv_obs_normalizer.update(priv_obs)
+
+    def _normalize_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.obs_normalizer(obs) if self.cfg.obs_normalization else obs
+
+    def _normalize_priv_obs(self, priv_obs: torch.Tensor) -> torch.Tensor:
+        return self.priv_obs_normalizer(priv_obs) if self.cfg.obs_normalization else priv_obs
+
+    # ---------------------------------------------------------------- learning
+    @torch.no_grad()
+    def critic_target(self, rewards, terminals, next_obs, next_priv_obs, alpha):
+        """Target distributions (num_critics, B, atoms), one per target critic, and log pi(a'|s') (B,).
+        Observations are normalised; a' comes from the current actor."""
+        next_actions, next_log_prob = self._sample(next_obs)
+        target_probs = torch.softmax(self.target_critic(next_priv_obs, next_actions).float(), dim=-1)
+        discount = self.cfg.gamma * (1.0 - terminals)
+        # Soft Bellman target atoms: r + gamma (1 - terminal) (z - alpha log pi(a'|s')).
+        atoms = rewards[:, None] + discount[:, None] * (self.critic.support[None, :] - alpha * next_log_prob[:, None])
+        target = project_categorical(target_probs, atoms.expand_as(target_probs), self.cfg.v_min, self.cfg.v_max)
+        return target, next_log_prob
+
+    def _critic_loss(self, obs, priv_obs, actions, rewards, terminals, next_obs, next_priv_obs, alpha):
+        target, next_log_prob = self.critic_target(rewards, terminals, next_obs, next_priv_obs, alpha)
+        logits = self.critic(priv_obs, actions).float()
+        # Each critic is regressed to the projection of its own target critic's distribution.
+        loss = -(target * F.log_softmax(logits, dim=-1)).sum(-1).mean(-1).sum(0)
+        q_mean = self.critic.expected_q(logits.detach()).mean()
+        return loss, next_log_prob, q_mean
+
+    def _actor_loss(self, obs, priv_obs, alpha):
+        actions, log_prob = self._sample(obs)
+        q = self.critic.expected_q(self.critic(priv_obs, actions)).mean(0)  # mean of the critics
+        return (alpha * log_prob - q).mean(), -log_prob.detach().mean()
+
+    def _step(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor, params) -> None:
+        optimizer.zero_grad(set_to_none=True)
+        params = list(params)
+        loss.backward(inputs=params)  # gradients only where they are used (not into the critic from the actor)
+        if self.cfg.max_grad_norm > 0:
+            torch.nn.utils.clip_grad_norm_(params, self.cfg.max_grad_norm)
+        optimizer.step()
+
+    def update(self, batch: TransitionBatch) -> dict[str, torch.Tensor]:
+        """One critic (+ alpha) gradient step, an actor step every `policy_frequency` calls, and a Polyak
+        update of the target critics. `batch` holds raw (unnormalised) observations. Returns 0-dim tensors
+        (call float() to read; kept on device to avoid a sync per update)."""
+        cfg = self.cfg
+        obs, next_obs = self._normalize_obs(batch.obs), self._normalize_obs(batch.next_obs)
+        priv_obs, next_priv_obs = self._normalize_priv_obs(batch.priv_obs), self._normalize_priv_obs(batch.next_priv_obs)
+        alpha = self.log_alpha.detach().exp()
+        with self._autocast():
+            critic_loss, next_log_prob, q_mean = self._critic_loss_fn(
+                obs, priv_obs, batch.actions, batch.rewards, batch.terminals, next_obs, next_priv_obs, alpha
+            )
+        self._step(self.critic_optimizer, critic_loss, self.critic.parameters())
+        polyak_update(self.target_critic.parameters(), self.critic.parameters(), cfg.tau)
+
+        alpha_loss = -(self.log_alpha.exp() * (next_log_prob.detach() + self.target_entropy)).mean()
+        if cfg.autotune_alpha:
+            self._step(self.alpha_optimizer, alpha_loss, [self.log_alpha])
+
+        self.num_critic_updates += 1
+        if self.num_critic_updates % cfg.policy_frequency == 0:
+            with self._autocast():
+                actor_loss, entropy = self._actor_loss_fn(obs, priv_obs, self.log_alpha.detach().exp())
+            self._step(self.actor_optimizer, actor_loss, self.actor.parameters())
+            self._last_actor_metrics = {"actor_loss": actor_loss.detach(), "entropy": entropy}
+        return {
+            "critic_loss": critic_loss.detach(),
+            "q_mean": q_mean,
+            "alpha": self.log_alpha.detach().exp(),
+            "alpha_loss": alpha_loss.detach(),
+            **self._last_actor_metrics,
+        }
+
+    def train_step(self, replay: ReplayBuffer) -> dict[str, torch.Tensor]:
+        """All updates for one env step: sample once, split into `num_updates_per_step` batches, mirror each
+        (if symmetry is on), update on each. Returns the metrics averaged over the updates."""
+        n = self.cfg.num_updates_per_step
+        chunks = replay.sample(n * self.cfg.batch_size).split(n)
+        metrics: list[dict[str, torch.Tensor]] = []
+        for chunk in chunks:
+            if self.symmetry is not None:
+                chunk = self.symmetry.augment(chunk)
+            metrics.append(self.update(chunk))
+        return {k: torch.stack([m[k] for m in metrics]).mean() for k in metrics[0]}
+
+    # ---------------------------------------------------------------- state
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "target_critic": self.target_critic.state_dict(),
+            "obs_normalizer": self.obs_normalizer.state_dict(),
+            "priv_obs_normalizer": self.priv_obs_normalizer.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "alpha_optimizer": self.alpha_optimizer.state_dict(),
+            "num_critic_updates": self.num_critic_updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.target_critic.load_state_dict(state["target_critic"])
+        self.obs_normalizer.load_state_dict(state["obs_normalizer"])
+        self.priv_obs_normalizer.load_state_dict(state["priv_obs_normalizer"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"].to(self.device))
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.alpha_optimizer.load_state_dict(state["alpha_optimizer"])
+        self.num_critic_updates = int(state["num_critic_updates"])

@@ -1,0 +1,349 @@
+"""The vectorised humanoid locomotion env (rsl_rl-style), 50 Hz control over 200 Hz physics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import torch
+
+from gaitspan.envs.commands import CommandConfig, sample_commands
+from gaitspan.envs.gait import GaitClock
+from gaitspan.envs.math import quat_rotate_inverse
+from gaitspan.envs.observations import ObsLayout
+from gaitspan.envs.randomization import (
+    EnvRandomization, RandomizationConfig, sample_physics, sample_push, sample_reset_joints,
+)
+from gaitspan.robots import RobotSpec, build_model, get_robot
+from gaitspan.rewards.state import RewardState, leg_lengths
+from gaitspan.rewards.task import TaskRewardConfig, compute_reward
+
+GRAVITY = (0.0, 0.0, -1.0)
+
+
+@dataclass
+class EnvConfig:
+    robot: str = "g1_29dof"
+    num_envs: int = 64
+    nthread: int = 0  # physics threads; 0 = all cores
+    backend: str = "cpu"  # cpu | warp
+    terrain: str = "flat"  # flat | rough
+    episode_s: float = 20.0
+    control_dt: float = 0.02
+    substeps: int = 4  # physics steps per control step (200 Hz)
+    gait_period: float = 1.0  # s
+    gait_period_range: tuple[float, float] | None = None  # sampled per command resample when set
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    rewards: TaskRewardConfig = field(default_factory=TaskRewardConfig.walking)
+    min_base_height_frac: float = 0.5  # terminate when the root falls below this share of h*
+    max_tilt_cos: float = 0.5  # terminate when projected gravity z rises above -this (tilt > 60 deg)
+    seed: int = 0
+
+
+class LocomotionEnv:
+    """``step(actions) -> obs, privileged_obs, reward, done, info``, all batched torch tensors.
+
+    Actions are raw policy outputs in the seed convention: ``q_target = q_default + scale * clip(a, -100, 100)``.
+    """
+
+    def __init__(self, cfg: EnvConfig, spec: RobotSpec | None = None, model: mujoco.MjModel | None = None):
+        self.cfg = cfg
+        self.spec = spec or get_robot(cfg.robot)
+        self.model = model or build_model(self.spec, terrain=cfg.terrain, timestep=cfg.control_dt / cfg.substeps)
+        self.sim = _make_backend(cfg, self.model)
+        self.device = self.sim.device
+        self.num_envs = n = cfg.num_envs
+        self.num_actions = d = self.spec.num_dof
+        self.dt = cfg.control_dt
+        self.max_episode_steps = int(round(cfg.episode_s / cfg.control_dt))
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.progress = 0.0  # training progress in [0, 1], drives the command bias ramp
+        self.fixed_command: torch.Tensor | None = None  # (N, 3): hold these commands instead of sampling (eval)
+        self._index_model()
+        dev, f = self.device, torch.float32
+        self.layout = ObsLayout.for_seed(d, self.spec.ang_vel_obs_scale, self.spec.dof_vel_obs_scale)
+        self.num_obs = self.layout.dim
+        self.num_privileged_obs = self.num_obs + 3 + 1 + 2 + 2
+        self.default_pose = torch.tensor(self.spec.default_pose, dtype=torch.float64)
+        self.pose_weights = torch.tensor(self.spec.pose_weights, dtype=f)
+        self.mirror_perm = torch.tensor(self.spec.mirror_perm, dtype=torch.long)
+        self.mirror_sign = torch.tensor(self.spec.mirror_sign, dtype=f)
+        self.rand = EnvRandomization.nominal(n, d)
+        self.gait = GaitClock(n, self.dt, dev, cfg.gait_period)
+        self.command = torch.zeros(n, 3, device=dev)
+        self.actions = torch.zeros(n, d, device=dev)  # last raw action (after the +-100 clip)
+        self.applied = torch.zeros(n, d, device=dev)  # action acting on the PD targets (after the delay)
+        self.last_actions = torch.zeros(n, d, device=dev)
+        self.episode_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.command_timer = torch.zeros(n, device=dev)
+        self.push_timer = torch.zeros(n, device=dev)
+        self.flight_time = torch.zeros(n, device=dev)
+        self.foot_contact = torch.zeros(n, 2, dtype=torch.bool, device=dev)
+        self.last_foot_contact = torch.zeros_like(self.foot_contact)
+        self.episode_sums: dict[str, torch.Tensor] = {}
+        self.reset_all()
+
+    # ---------------------------------------------------------------- setup
+    def _index_model(self) -> None:
+        m, s = self.model, self.spec
+        joints = [m.joint(name) for name in s.joint_names]
+        self.qpos_idx = torch.tensor([int(m.jnt_qposadr[j.id]) for j in joints])
+        self.qvel_idx = torch.tensor([int(m.jnt_dofadr[j.id]) for j in joints])
+        self.root_body = m.body(s.root_body).id
+        self.torso_body = m.body("torso_link").id if "torso_link" in _names(m, mujoco.mjtObj.mjOBJ_BODY) else self.root_body
+        self.foot_ids = torch.tensor([m.body(b).id for b in s.foot_bodies])
+        self.knee_ids = torch.tensor([m.body(b).id for b in s.knee_bodies])
+        self.hip_ids = torch.tensor([m.body(b).id for b in s.hip_bodies])
+        self.contact_adr = torch.tensor([int(m.sensor(f"{side}_foot_contact").adr[0]) for side in ("left", "right")])
+        self.kp = torch.tensor(s.kp, dtype=torch.float64)
+        self.kd = torch.tensor(s.kd, dtype=torch.float64)
+        self.default_mass = torch.tensor(m.body_mass)
+        self.default_ipos = torch.tensor(m.body_ipos)
+        self.nominal_friction = float(m.pair_friction[0, 0]) if m.npair else float(m.geom_friction[m.geom("floor").id, 0])
+        self.total_mass = float(m.body_mass.sum())
+        rng = torch.tensor(m.jnt_range[[j.id for j in joints]])
+        limited = torch.tensor(m.jnt_limited[[j.id for j in joints]]).bool()
+        dflt = torch.tensor(s.default_pose, dtype=torch.float64)
+        reach = torch.maximum((rng[:, 1] - dflt).abs(), (rng[:, 0] - dflt).abs()) / s.action_scale
+        reach = torch.where(limited, reach, torch.full_like(reach, 100.0)).clamp(max=100.0).float()
+        self.action_bounds = (-reach, reach)
+        self.foot_rest_height = self._foot_rest_height()
+
+    def _foot_rest_height(self, seconds: float = 1.0) -> float:
+        """Height of the foot body origins when the robot stands flat: the zero of the swing-height template."""
+        m, d = self.model, mujoco.MjData(self.model)
+        d.qpos[2], d.qpos[3] = self.spec.spawn_height, 1.0
+        d.qpos[self.qpos_idx.numpy()] = self.spec.default_pose
+        d.ctrl[:] = self.spec.default_pose
+        for _ in range(int(seconds / m.opt.timestep)):
+            mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        return float(d.xpos[self.foot_ids.numpy(), 2].mean())
+
+    # ---------------------------------------------------------------- state views
+    @property
+    def root_quat(self) -> torch.Tensor:
+        return self.sim.qpos[:, 3:7]
+
+    def _kinematics(self) -> dict[str, torch.Tensor]:
+        q = self.sim.qpos
+        quat = q[:, 3:7]
+        xpos, xquat = self.sim.xpos, self.sim.xquat
+        g = torch.tensor(GRAVITY, dtype=q.dtype).expand(self.num_envs, 3)
+        foot_quat = xquat[:, self.foot_ids]
+        return dict(
+            base_lin_vel=quat_rotate_inverse(quat, self.sim.qvel[:, 0:3]).float(),
+            base_ang_vel=self.sim.qvel[:, 3:6].float(),  # the free joint's angular velocity is in the root frame
+            projected_gravity=quat_rotate_inverse(quat, g).float(),
+            dof_pos=q[:, self.qpos_idx].float(),
+            dof_vel=self.sim.qvel[:, self.qvel_idx].float(),
+            root_pos=q[:, 0:3].float(),
+            root_quat=quat.float(),
+            foot_pos=xpos[:, self.foot_ids].float(),
+            knee_pos=xpos[:, self.knee_ids].float(),
+            hip_pos=xpos[:, self.hip_ids].float(),
+            foot_projected_gravity=quat_rotate_inverse(foot_quat, g[:, None].expand(-1, 2, -1)).float(),
+        )
+
+    def _observations(self, k: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        obs = self.layout.build(
+            actions=self.actions, base_ang_vel=k["base_ang_vel"], command=self.command, phase=self.gait.phase,
+            dof_pos_rel=k["dof_pos"] - self.default_pose.float(), dof_vel=k["dof_vel"],
+            projected_gravity=k["projected_gravity"],
+        )
+        priv = torch.cat([
+            obs, k["base_lin_vel"], k["root_pos"][:, 2:3], self.foot_contact.float(),
+            self.rand.friction[:, None].float(), self.rand.torso_mass_add[:, None].float(),
+        ], dim=1)
+        return obs, priv
+
+    # ---------------------------------------------------------------- reset
+    def reset_all(self) -> tuple[torch.Tensor, torch.Tensor]:
+        self._reset(torch.arange(self.num_envs))
+        self._kin = self._kinematics()
+        self._prev_leg = leg_lengths(self._kin["root_pos"], self._kin["hip_pos"], self._kin["knee_pos"], self._kin["foot_pos"])
+        self._prev_foot_pos = self._kin["foot_pos"]
+        self.obs, self.priv = self._observations(self._kin)
+        return self.obs, self.priv
+
+    reset = reset_all
+
+    def _reset(self, ids: torch.Tensor) -> None:
+        n, rc = len(ids), self.cfg.randomization
+        params = sample_physics(
+            rc, ids, self.rand, default_mass=self.default_mass, default_ipos=self.default_ipos, kp=self.kp, kd=self.kd,
+            root_body=self.root_body, torso_body=self.torso_body, nominal_friction=self.nominal_friction, gen=self.gen,
+        )
+        self.sim.set_params(ids, params)
+        qj, dqj = sample_reset_joints(rc, self.default_pose, n, self.gen)
+        qpos = torch.zeros(n, self.model.nq, dtype=torch.float64)
+        qvel = torch.zeros(n, self.model.nv, dtype=torch.float64)
+        qpos[:, 2] = self.spec.spawn_height
+        qpos[:, 3] = 1.0
+        qpos[:, self.qpos_idx] = qj
+        qvel[:, self.qvel_idx] = dqj
+        self.sim.set_state(ids, qpos, qvel)
+        self._resample_commands(ids)
+        self.gait.reset(ids, self.command)
+        for buf in (self.actions, self.applied, self.last_actions):
+            buf[ids] = 0.0
+        self.episode_step[ids] = 0
+        self.command_timer[ids] = 0.0
+        self.push_timer[ids] = self._push_interval(n)
+        self.flight_time[ids] = 0.0
+        self.foot_contact[ids] = False
+        self.last_foot_contact[ids] = False
+
+    def _resample_commands(self, ids: torch.Tensor) -> None:
+        if self.fixed_command is not None:
+            self.command[ids] = self.fixed_command[ids].to(self.device)
+        else:
+            self.command[ids] = sample_commands(self.cfg.commands, len(ids), self.progress, self.gen, self.device)
+        self._sample_gait_period(ids)
+
+    def set_fixed_command(self, command: torch.Tensor | None) -> None:
+        """Hold ``command`` (N, 3) in every env from the next reset on; ``None`` returns to sampling."""
+        self.fixed_command = command
+
+    def _sample_gait_period(self, ids: torch.Tensor) -> None:
+        if self.cfg.gait_period_range is not None:
+            lo, hi = self.cfg.gait_period_range
+            freq = 1.0 / hi + (1.0 / lo - 1.0 / hi) * torch.rand(len(ids), generator=self.gen)
+            self.gait.period[ids] = (1.0 / freq).to(self.device, torch.float32)
+
+    def _push_interval(self, n: int) -> torch.Tensor:
+        lo, hi = self.cfg.randomization.push_interval_s
+        return lo + (hi - lo) * torch.rand(n, generator=self.gen)
+
+    # ---------------------------------------------------------------- step
+    def step(self, actions: torch.Tensor):
+        a = actions.detach().to(self.device, torch.float32).clamp(-100.0, 100.0)
+        self.last_actions = self.actions
+        delayed = self.rand.action_delay.bool()[:, None]
+        self.applied = torch.where(delayed, self.actions, a)  # one-step delay: last step's action still acts
+        self.actions = a
+        target = self.default_pose + self.rand.dof_bias + self.spec.action_scale * self.applied.double()
+        self.sim.set_ctrl(target)
+        self.sim.step(self.cfg.substeps)
+
+        k = self._kin = self._kinematics()
+        self.last_foot_contact = self.foot_contact
+        self.foot_contact = self.sim.sensordata[:, self.contact_adr] > 0
+        airborne = ~self.foot_contact.any(dim=1)
+        self.flight_time = torch.where(airborne, self.flight_time + self.dt, torch.zeros_like(self.flight_time))
+        foot_vel = (k["foot_pos"] - self._prev_foot_pos) / self.dt
+        state = RewardState(
+            base_lin_vel=k["base_lin_vel"], base_ang_vel=k["base_ang_vel"], projected_gravity=k["projected_gravity"],
+            base_height=k["root_pos"][:, 2], command=self.command, dof_pos=k["dof_pos"],
+            default_pose=self.default_pose.float(), pose_weights=self.pose_weights, actions=self.actions,
+            last_actions=self.last_actions, ankle_roll_idx=self._ankle_roll_idx, root_pos=k["root_pos"],
+            root_quat=k["root_quat"], foot_pos=k["foot_pos"], foot_vel=foot_vel,
+            foot_projected_gravity=k["foot_projected_gravity"], knee_pos=k["knee_pos"], hip_pos=k["hip_pos"],
+            foot_contact=self.foot_contact, last_foot_contact=self.last_foot_contact, gait_phase=self.gait.phase,
+            flight_time=self.flight_time, prev_leg_len=self._prev_leg, dt=self.dt,
+            foot_height=k["foot_pos"][..., 2] - self.foot_rest_height,
+            base_height_target=self.spec.base_height_target, close_feet_threshold=self.spec.close_feet_threshold,
+        )
+        reward, terms = compute_reward(state, self.cfg.rewards)
+        self._accumulate(terms, k)
+        self._prev_leg, self._prev_foot_pos = state.leg_lengths(), k["foot_pos"]
+
+        self.episode_step += 1
+        fell = (k["root_pos"][:, 2] < self.cfg.min_base_height_frac * self.spec.base_height_target) | (
+            k["projected_gravity"][:, 2] > -self.cfg.max_tilt_cos
+        )
+        time_out = self.episode_step >= self.max_episode_steps
+        done = fell | time_out
+        info: dict = {"time_outs": time_out & ~fell, "fell": fell}
+
+        self._advance_clocks()
+        obs, priv = self._observations(k)
+        ended = done.nonzero().flatten()
+        if len(ended):
+            info["observations_next"] = (obs.clone(), priv.clone())
+            info["episode"] = self._episode_log(ended)
+            self._reset(ended)
+            self._kin = k = self._kinematics()
+            self._prev_leg = leg_lengths(k["root_pos"], k["hip_pos"], k["knee_pos"], k["foot_pos"])
+            self._prev_foot_pos = k["foot_pos"]
+            obs, priv = self._observations(k)
+        self.obs, self.priv = obs, priv
+        return obs, priv, reward, done, info
+
+    def _advance_clocks(self) -> None:
+        self.command_timer += self.dt
+        resample = (self.command_timer >= self.cfg.commands.resample_s).nonzero().flatten()
+        if len(resample):
+            self._resample_commands(resample)
+            self.command_timer[resample] = 0.0
+        self.gait.advance(self.command)
+        if self.cfg.randomization.enabled:
+            self.push_timer -= self.dt
+            pushed = (self.push_timer <= 0).nonzero().flatten()
+            if len(pushed):
+                self.sim.add_base_velocity(pushed, sample_push(self.cfg.randomization, len(pushed), self.gen))
+                self.push_timer[pushed] = self._push_interval(len(pushed))
+
+    @property
+    def _ankle_roll_idx(self) -> torch.Tensor:
+        names = self.spec.joint_names
+        return torch.tensor([names.index(j) for j in self.spec.ankle_roll_joints if j in names], dtype=torch.long)
+
+    def _accumulate(self, terms: dict[str, torch.Tensor], k: dict[str, torch.Tensor]) -> None:
+        err = torch.linalg.norm(self.command[:, :2] - k["base_lin_vel"][:, :2], dim=1)
+        terms = dict(terms, tracking_error_xy=err * self.dt)
+        for name, value in terms.items():
+            buf = self.episode_sums.setdefault(name, torch.zeros(self.num_envs, device=self.device))
+            buf += value
+
+    def _episode_log(self, ended: torch.Tensor) -> dict[str, float]:
+        seconds = self.episode_step[ended].float() * self.dt
+        log = {}
+        for name, buf in self.episode_sums.items():
+            if name == "tracking_error_xy":
+                log["tracking_error_xy"] = float((buf[ended] / seconds).mean())
+            else:
+                log[f"rew_{name}"] = float(buf[ended].mean())
+            buf[ended] = 0.0
+        log["episode_length_s"] = float(seconds.mean())
+        return log
+
+    # ---------------------------------------------------------------- symmetry
+    def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.layout.mirror(obs, self.mirror_perm, self.mirror_sign)
+
+    def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
+        n = self.num_obs
+        out = priv.clone()
+        out[:, :n] = self.mirror_obs(priv[:, :n])
+        out[:, n + 1] = -priv[:, n + 1]  # lateral base velocity
+        out[:, n + 4 : n + 6] = priv[:, n + 4 : n + 6].flip(-1)  # foot contacts
+        return out
+
+    def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        return actions[:, self.mirror_perm] * self.mirror_sign
+
+    def state_dict(self) -> dict:
+        return {"progress": self.progress}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.progress = float(state.get("progress", 0.0))
+
+
+def _names(model: mujoco.MjModel, objtype) -> set[str]:
+    count = {mujoco.mjtObj.mjOBJ_BODY: model.nbody}[objtype]
+    return {mujoco.mj_id2name(model, objtype, i) for i in range(count)}
+
+
+def _make_backend(cfg: EnvConfig, model: mujoco.MjModel):
+    if cfg.backend == "cpu":
+        from gaitspan.sim.cpu import CpuBackend
+
+        return CpuBackend(model, cfg.num_envs, cfg.nthread)
+    if cfg.backend == "warp":
+        from gaitspan.sim.warp import WarpBackend
+
+        return WarpBackend(model, cfg.num_envs)
+    raise ValueError(f"unknown backend {cfg.backend!r}: choose cpu or warp")
+

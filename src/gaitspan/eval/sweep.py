@@ -1,0 +1,129 @@
+"""Speed sweeps: run a policy at constant forward commands and record what the metrics need.
+
+All speeds run in one batched env (``envs_per_speed`` envs per speed), so a sweep costs one rollout.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from gaitspan.envs.commands import CommandConfig
+from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
+from gaitspan.eval.metrics import Rollout, summarize
+
+IN_DISTRIBUTION_MAX = 2.2  # m/s, the top of GaitSpan's training command range
+
+
+@dataclass
+class SweepConfig:
+    robot: str = "g1_29dof"
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)
+    envs_per_speed: int = 8
+    seconds: float = 20.0
+    warmup_s: float = 5.0
+    randomization: bool = True
+    terrain: str = "flat"
+    nthread: int = 0
+    seed: int = 0
+    backend: str = "cpu"
+    extra_env: dict = field(default_factory=dict)
+
+
+def sweep_env(cfg: SweepConfig) -> LocomotionEnv:
+    """An env whose env i holds speed ``speeds[i // envs_per_speed]`` for the whole rollout."""
+    env_cfg = EnvConfig(
+        robot=cfg.robot, num_envs=len(cfg.speeds) * cfg.envs_per_speed, nthread=cfg.nthread, terrain=cfg.terrain,
+        episode_s=cfg.seconds + 1.0, seed=cfg.seed, backend=cfg.backend,
+        commands=CommandConfig(resample_s=math.inf, standing_prob=0.0),
+        **cfg.extra_env,
+    )
+    env_cfg.randomization.enabled = cfg.randomization
+    return LocomotionEnv(env_cfg)
+
+
+Policy = Callable[[torch.Tensor], torch.Tensor]
+
+
+@torch.no_grad()
+def run_sweep(policy: Policy, cfg: SweepConfig, env: LocomotionEnv | None = None, progress: bool = True) -> dict:
+    """Roll ``policy`` out at every speed; returns {speed: metrics dict} plus the raw rollouts."""
+    env = env or sweep_env(cfg)
+    e = cfg.envs_per_speed
+    speed_of_env = torch.tensor(cfg.speeds, dtype=torch.float32).repeat_interleave(e)
+    command = torch.zeros(env.num_envs, 3)
+    command[:, 0] = speed_of_env
+    env.set_fixed_command(command)
+    obs, _ = env.reset()
+    steps = int(round(cfg.seconds / env.dt))
+    rec = {k: [] for k in ("base_lin_vel", "contact", "torque", "dof_vel", "fallen", "foot_pos")}
+    fallen = torch.zeros(env.num_envs, dtype=torch.bool)
+    for _ in tqdm(range(steps), desc="eval", disable=not progress, leave=False):
+        obs, _, _, done, info = env.step(policy(obs))
+        fallen |= info["fell"]
+        k = env._kin
+        rec["base_lin_vel"].append(k["base_lin_vel"].clone())
+        rec["contact"].append(env.foot_contact.clone())
+        rec["torque"].append(env.sim.actuator_force.float().clone())
+        rec["dof_vel"].append(k["dof_vel"].clone())
+        rec["foot_pos"].append(k["foot_pos"].clone())
+        rec["fallen"].append(fallen.clone())
+    arrays = {name: torch.stack(v).numpy() for name, v in rec.items()}
+    cmd = np.broadcast_to(command.numpy(), (steps, env.num_envs, 3))
+    results, rollouts = {}, {}
+    for i, speed in enumerate(cfg.speeds):
+        sl = slice(i * e, (i + 1) * e)
+        rollout = Rollout(
+            cmd=cmd[:, sl], base_lin_vel=arrays["base_lin_vel"][:, sl], contact=arrays["contact"][:, sl],
+            torque=arrays["torque"][:, sl], dof_vel=arrays["dof_vel"][:, sl], fallen=arrays["fallen"][:, sl],
+            mass=np.full(e, env.total_mass), foot_pos=arrays["foot_pos"][:, sl], dt=env.dt,
+        )
+        metrics = summarize(rollout, warmup_s=cfg.warmup_s)
+        metrics["ood"] = bool(speed > IN_DISTRIBUTION_MAX)
+        results[float(speed)] = metrics
+        rollouts[float(speed)] = rollout
+    return {"metrics": results, "rollouts": rollouts}
+
+
+TABLE_COLUMNS = (
+    ("mean_forward_velocity", "v_fwd"), ("tracking_error", "track_err"), ("fall_rate", "falls"),
+    ("mean_flight_time", "flight_s"), ("flight_fraction", "flight_frac"), ("mean_power", "power_W"),
+)
+
+
+def format_table(results: dict[str, dict[float, dict]]) -> str:
+    """Plain-text table: one row per (policy, speed)."""
+    head = f"{'policy':<22}{'cmd':>6}" + "".join(f"{label:>12}" for _, label in TABLE_COLUMNS)
+    lines = [head, "-" * len(head)]
+    for name, per_speed in results.items():
+        for speed, m in per_speed.items():
+            row = f"{name:<22}{speed:>6.2f}" + "".join(f"{m[key]:>12.3f}" for key, _ in TABLE_COLUMNS)
+            lines.append(row + ("  (OOD)" if m.get("ood") else ""))
+    return "\n".join(lines)
+
+
+def write_metrics(out_dir: Path, results: dict[str, dict[float, dict]], cfg: SweepConfig, command: str) -> Path:
+    """``metrics.json`` (and ``metrics.csv``) with the per-policy, per-speed metrics and the exact command."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "command": command,
+        "config": dataclasses.asdict(cfg),
+        "policies": {name: {f"{s:g}": m for s, m in per.items()} for name, per in results.items()},
+    }
+    path = out_dir / "metrics.json"
+    path.write_text(json.dumps(payload, indent=2))
+    keys = sorted({k for per in results.values() for m in per.values() for k in m})
+    rows = [",".join(["policy", "speed", *keys])]
+    for name, per in results.items():
+        for s, m in per.items():
+            rows.append(",".join([name, f"{s:g}", *(str(m.get(k, "")) for k in keys)]))
+    (out_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
+    return path

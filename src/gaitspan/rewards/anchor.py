@@ -1,0 +1,183 @@
+"""Self-anchored (SA) regularization (paper appendix "Self-Anchored Regularization", Sec. 3 eq. total_objective).
+
+    r_total = r_task + lambda_H-SLIP r_H-SLIP - lambda_SA L_SA
+
+L_SA = sum of the weighted terms below, each a pure, batched (N,) function of policy outputs and
+state features; all are >= 0 and differentiable in the actions (so they can also enter an actor loss):
+
+* seed anchoring        g_seed ||a - a_seed||^2, g_seed = 1 - g_dyn (hslip.dynamic_gate);
+* residual compactness  ||a_res||^2;
+* phase self-similarity ||f - fbar_bin(phi)||^2 with EMA prototypes per phase bin (PhasePrototypes);
+* temporal consistency  ReLU(sim(a_seed_t, a_seed_t-1) - sim(a_t, a_t-1)), cosine sim with eps;
+* coefficient anchor    w(v) ||alpha - beta||^2, w = 1 - g_dyn + w_min (stronger at low speed),
+  beta = (1.0, 0.25, 0.10, 0.05) over the rhythm scales (1.0, 1.25, 1.5, 2.0).
+
+The paper gives no lambdas, bin count or EMA rate: the AnchorConfig defaults are ours.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+
+@dataclass
+class AnchorConfig:
+    """Weights of the SA terms (0 = off, not computed) and their constants."""
+
+    lambda_sa: float = 1.0
+    seed_anchor: float = 0.5
+    residual: float = 0.1
+    self_similarity: float = 0.1
+    temporal: float = 1.0
+    coefficient: float = 1.0
+    num_phase_bins: int = 16  # N_phi
+    prototype_momentum: float = 0.01  # mu of the EMA prototype update
+    coefficient_beta: tuple[float, ...] = (1.0, 0.25, 0.10, 0.05)
+    coefficient_w_min: float = 0.1
+    similarity_eps: float = 1e-6
+    dof_vel_scale: float = 0.05  # joint velocities in the feature, as in the seed observation
+
+
+@dataclass
+class AnchorInputs:
+    """Per-step inputs of L_SA, batched over N envs (D actions, K rhythm scales, F features)."""
+
+    actions: Tensor  # (N,D) final action a_t = clip(a_wave + a_res)
+    seed_actions: Tensor  # (N,D) a_seed_t, the frozen seed queried at its own rhythm (scale 1.0)
+    residual: Tensor  # (N,D) a_res_t
+    last_actions: Tensor  # (N,D) a_{t-1}
+    last_seed_actions: Tensor  # (N,D) a_seed_{t-1}
+    alpha: Tensor  # (N,K) wave coefficients from the memory
+    g_dyn: Tensor  # (N,) dynamic gate of the commanded speed (hslip.dynamic_gate)
+    features: Tensor | None = None  # (N,F) f_t = phi(s_t), see self_similarity_features
+    phase: Tensor | None = None  # (N,) rad in [-pi, pi), locomotion phase used for the bins
+
+
+def seed_anchor(actions: Tensor, seed_actions: Tensor, g_seed: Tensor) -> Tensor:
+    """g_seed ||a - a_seed||^2."""
+    return g_seed * (actions - seed_actions).square().sum(-1)
+
+
+def residual_compactness(residual: Tensor) -> Tensor:
+    """||a_res||^2."""
+    return residual.square().sum(-1)
+
+
+def cosine_similarity(x: Tensor, y: Tensor, eps: float = 1e-6) -> Tensor:
+    """x.y / (||x|| ||y|| + eps), over the last axis (eps outside the product, as in the paper)."""
+    return (x * y).sum(-1) / (torch.linalg.vector_norm(x, dim=-1) * torch.linalg.vector_norm(y, dim=-1) + eps)
+
+
+def temporal_consistency(
+    actions: Tensor, last_actions: Tensor, seed_actions: Tensor, last_seed_actions: Tensor, eps: float = 1e-6
+) -> Tensor:
+    """ReLU(sim(a_seed_t, a_seed_t-1) - sim(a_t, a_t-1)): > 0 only when the policy is less smooth than the seed."""
+    seed_sim = cosine_similarity(seed_actions, last_seed_actions, eps)
+    policy_sim = cosine_similarity(actions, last_actions, eps)
+    return torch.relu(seed_sim - policy_sim)
+
+
+def coefficient_weight(g_dyn: Tensor, w_min: float = 0.1) -> Tensor:
+    """w(v) = 1 - g_dyn + w_min: ~1 + w_min at walking speed, w_min well above the seed's range."""
+    return 1.0 - g_dyn + w_min
+
+
+def coefficient_anchor(alpha: Tensor, beta: Tensor, weight: Tensor) -> Tensor:
+    """w(v) ||alpha - beta||^2; alpha (N,K), beta (K,)."""
+    return weight * (alpha - beta).square().sum(-1)
+
+
+def self_similarity_features(
+    dof_pos: Tensor,
+    dof_vel: Tensor,
+    projected_gravity: Tensor,
+    default_pose: Tensor | None = None,
+    dof_vel_scale: float = 0.05,
+) -> Tensor:
+    """f = phi(s) = (q - q_def, dq * dof_vel_scale, g_proj): (N, 2D + 3). Scaling keeps the parts commensurate."""
+    q = dof_pos if default_pose is None else dof_pos - default_pose
+    return torch.cat((q, dof_vel * dof_vel_scale, projected_gravity), dim=-1)
+
+
+def phase_bin(phase: Tensor, num_bins: int) -> Tensor:
+    """(N,) long bin index of a phase in radians; [-pi, pi) maps onto 0 .. num_bins-1 (wrapped)."""
+    x = torch.remainder(phase + math.pi, 2.0 * math.pi) / (2.0 * math.pi)
+    return torch.clamp((x * num_bins).long(), 0, num_bins - 1)
+
+
+class PhasePrototypes(nn.Module):
+    """EMA feature prototype per phase bin; buffers only, so no gradient ever flows into them.
+
+    ``update`` folds a whole batch in one EMA step per bin: fbar_j <- (1 - mu) fbar_j + mu mean_j(f),
+    mean_j over the envs in bin j this step (a batched scatter, no loop over envs). A bin's first
+    update sets it to that mean, so prototypes start unbiased; until then its loss is 0.
+    """
+
+    def __init__(self, num_bins: int, feature_dim: int, momentum: float = 0.01):
+        super().__init__()
+        self.num_bins, self.momentum = num_bins, momentum
+        self.register_buffer("prototypes", torch.zeros(num_bins, feature_dim))
+        self.register_buffer("initialized", torch.zeros(num_bins, dtype=torch.bool))
+
+    def bins(self, phase: Tensor) -> Tensor:
+        return phase_bin(phase, self.num_bins)
+
+    def loss(self, features: Tensor, phase: Tensor) -> Tensor:
+        """(N,) ||f - fbar_bin(phase)||^2 (prototype detached; 0 for a bin never updated)."""
+        j = self.bins(phase)
+        proto = self.prototypes[j].detach()
+        return (features - proto).square().sum(-1) * self.initialized[j]
+
+    @torch.no_grad()
+    def update(self, features: Tensor, phase: Tensor) -> None:
+        j = self.bins(phase)
+        f = features.detach().to(self.prototypes.dtype)
+        sums = torch.zeros_like(self.prototypes).index_add_(0, j, f)
+        counts = torch.bincount(j, minlength=self.num_bins).to(f.dtype)
+        seen = counts > 0
+        mean = sums / counts.clamp_min(1.0).unsqueeze(-1)
+        ema = (1.0 - self.momentum) * self.prototypes + self.momentum * mean
+        new = torch.where(self.initialized.unsqueeze(-1), ema, mean)
+        self.prototypes.copy_(torch.where(seen.unsqueeze(-1), new, self.prototypes))
+        self.initialized |= seen
+
+
+def self_anchored_loss(
+    inputs: AnchorInputs, cfg: AnchorConfig, prototypes: PhasePrototypes | None = None
+) -> tuple[Tensor, dict[str, Tensor]]:
+    """lambda_SA * L_SA (N,) and its weighted parts (sum to it). Does not update the prototypes.
+
+    Parts: seed_anchor, residual, self_similarity (needs prototypes, features and phase), temporal,
+    coefficient. A zero weight skips the term.
+    """
+    lam = cfg.lambda_sa
+    terms: dict[str, Tensor] = {}
+    if cfg.seed_anchor != 0.0:
+        g_seed = 1.0 - inputs.g_dyn
+        terms["seed_anchor"] = (lam * cfg.seed_anchor) * seed_anchor(inputs.actions, inputs.seed_actions, g_seed)
+    if cfg.residual != 0.0:
+        terms["residual"] = (lam * cfg.residual) * residual_compactness(inputs.residual)
+    if cfg.self_similarity != 0.0:
+        if prototypes is None or inputs.features is None or inputs.phase is None:
+            raise ValueError("self_similarity needs prototypes, inputs.features and inputs.phase (or weight 0)")
+        terms["self_similarity"] = (lam * cfg.self_similarity) * prototypes.loss(inputs.features, inputs.phase)
+    if cfg.temporal != 0.0:
+        terms["temporal"] = (lam * cfg.temporal) * temporal_consistency(
+            inputs.actions, inputs.last_actions, inputs.seed_actions, inputs.last_seed_actions, cfg.similarity_eps
+        )
+    if cfg.coefficient != 0.0:
+        beta = inputs.alpha.new_tensor(cfg.coefficient_beta)
+        weight = coefficient_weight(inputs.g_dyn, cfg.coefficient_w_min)
+        terms["coefficient"] = (lam * cfg.coefficient) * coefficient_anchor(inputs.alpha, beta, weight)
+    if not terms:
+        return inputs.actions.new_zeros(inputs.actions.shape[0]), terms
+    return torch.stack(list(terms.values())).sum(0), terms
+
+
+def as_reward_terms(terms: dict[str, Tensor], dt: float, prefix: str = "sa_") -> dict[str, Tensor]:
+    """The SA parts as per-step reward contributions -dt * part (detached), for compute_reward's extra_terms."""
+    return {prefix + name: -dt * value.detach() for name, value in terms.items()}

@@ -1,0 +1,298 @@
+"""Off-policy training loop: collect one step from every env, store it, run the FastSAC updates.
+
+Checkpoints (`<log_dir>/last.pt`, atomic) hold the agent (actor, critics, target critics, optimisers,
+normalisers, log alpha), the global step, RNG states, the env's state_dict and both configs. The replay
+buffer is NOT checkpointed: after a resume it refills (updates restart once `learning_starts` steps are in).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from gaitspan.algos.fastsac import FastSAC, FastSACConfig
+from gaitspan.train.checkpoint import load_checkpoint, rng_state, save_checkpoint, seed_everything, set_rng_state
+
+CHECKPOINT_NAME = "last.pt"
+NAN_CHECKPOINT_NAME = "nan_guard.pt"
+
+
+@dataclass
+class RunConfig:
+    steps: int | None = None  # stop when the global step (vectorised env steps, counted over resumes) reaches it
+    seconds: float | None = None  # stop after this many wall-clock seconds of this call
+    seed: int = 0
+    resume: bool = False  # continue from <log_dir>/last.pt if it exists
+    checkpoint_every_minutes: float = 10.0
+    log_every_steps: int = 100
+    progress_bar: bool = True
+    nan_guard: bool = True  # stop cleanly on non-finite observations, rewards or losses
+    sync_timers: bool = False  # CUDA: synchronise around timed sections so the time shares are exact
+
+
+@dataclass
+class RunResult:
+    status: str  # "steps" | "seconds" (budget reached), "nan" (guard tripped), "interrupted"
+    global_step: int
+    checkpoint: Path | None
+    message: str
+
+
+class Runner:
+    """`Runner(env, agent_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`."""
+
+    def __init__(self, env, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None) -> None:
+        if run_cfg.steps is None and run_cfg.seconds is None:
+            raise ValueError("RunConfig needs a budget: steps and/or seconds")
+        self.env, self.agent_cfg, self.run_cfg = env, agent_cfg, run_cfg
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.device = torch.device(env.device)
+        seed_everything(run_cfg.seed)  # before building networks, so initial weights follow the seed
+        self.agent = FastSAC.from_env(env, agent_cfg, actor)
+        self.replay = self.agent.make_replay_buffer(env.num_envs)
+        self.global_step = 0
+        # Seconds spent per phase; "loop" is the wall-clock of the whole loop (the shares' denominator).
+        self.timers: dict[str, float] = {"env": 0.0, "act": 0.0, "update": 0.0, "other": 0.0, "loop": 0.0}
+        self.num_updates = 0  # critic gradient steps in this process
+        self.last_log: dict[str, float] = {}
+        self.resumed_from: Path | None = None
+        if run_cfg.resume:
+            self._resume()
+
+    # ---------------------------------------------------------------- checkpoints
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.log_dir / CHECKPOINT_NAME
+
+    def checkpoint_state(self) -> dict:
+        state = {
+            "format": 1,
+            "agent": self.agent.state_dict(),
+            "global_step": self.global_step,
+            "rng": rng_state(),
+            "agent_cfg": dataclasses.asdict(self.agent_cfg),
+            "run_cfg": dataclasses.asdict(self.run_cfg),
+        }
+        if hasattr(self.env, "state_dict"):
+            state["env"] = self.env.state_dict()
+        return state
+
+    def save(self, path: Path | None = None) -> Path:
+        return save_checkpoint(path or self.checkpoint_path, self.checkpoint_state())
+
+    def _resume(self) -> None:
+        if not self.checkpoint_path.exists():
+            print(f"[runner] resume: no checkpoint at {self.checkpoint_path}, starting a fresh run")
+            return
+        state = load_checkpoint(self.checkpoint_path, map_location=self.device)
+        self.agent.load_state_dict(state["agent"])
+        self.global_step = int(state["global_step"])
+        if "env" in state and hasattr(self.env, "load_state_dict"):
+            self.env.load_state_dict(state["env"])
+        set_rng_state(state["rng"])
+        self.resumed_from = self.checkpoint_path
+        print(f"[runner] resumed from {self.checkpoint_path} at global step {self.global_step}")
+
+    # ---------------------------------------------------------------- helpers
+    @contextlib.contextmanager
+    def _timed(self, name: str):
+        sync = self.run_cfg.sync_timers and self.device.type == "cuda"
+        if sync:
+            torch.cuda.synchronize(self.device)
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            if sync:
+                torch.cuda.synchronize(self.device)
+            self.timers[name] += time.perf_counter() - start
+
+    def timer_shares(self) -> dict[str, float]:
+        """Fraction of the loop's wall-clock spent in env stepping, acting, updating and bookkeeping."""
+        loop = max(self.timers["loop"], 1e-9)
+        return {k: v / loop for k, v in self.timers.items() if k != "loop"}
+
+    def _terminal_observations(self, info, next_obs, next_priv, done):
+        """Observations the transition really ended in: pre-reset ones for envs that ended, if given.
+        Accepts full (N, D) tensors or only the rows of the ended envs (K, D)."""
+        final = info.get("observations_next")
+        if final is None:
+            return next_obs, next_priv
+        final_obs, final_priv = final
+        if final_obs.shape[0] == next_obs.shape[0]:
+            return torch.where(done[:, None], final_obs, next_obs), torch.where(done[:, None], final_priv, next_priv)
+        obs, priv = next_obs.clone(), next_priv.clone()
+        obs[done], priv[done] = final_obs, final_priv
+        return obs, priv
+
+    def _budget_reached(self, start: float) -> str | None:
+        if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
+            return "steps"
+        if self.run_cfg.seconds is not None and time.perf_counter() - start >= self.run_cfg.seconds:
+            return "seconds"
+        return None
+
+    def _nan_stop(self, what: str) -> RunResult:
+        path = self.save(self.log_dir / NAN_CHECKPOINT_NAME)
+        message = (
+            f"[runner] NaN guard: non-finite {what} at global step {self.global_step}; "
+            f"saved {path} and stopped (last good checkpoint: {self.checkpoint_path})"
+        )
+        print(message)
+        return RunResult("nan", self.global_step, path, message)
+
+    # ---------------------------------------------------------------- loop
+    def learn(self) -> RunResult:
+        env, agent, cfg = self.env, self.agent, self.run_cfg
+        from torch.utils.tensorboard import SummaryWriter  # lazy: importing tensorboard is slow
+
+        writer = SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
+        num_envs = env.num_envs
+        ep_return = torch.zeros(num_envs, device=self.device)
+        ep_length = torch.zeros(num_envs, device=self.device)
+        stats = _IntervalStats(self.device)
+        metrics: dict[str, torch.Tensor] = {}
+        start = last_checkpoint = last_log_time = time.perf_counter()
+        last_log_step, last_log_updates, last_log_timers = self.global_step, self.num_updates, dict(self.timers)
+        bar = self._progress_bar()
+        result: RunResult | None = None
+        obs, priv = env.reset()
+        agent.observe(obs, priv)
+        try:
+            while (reason := self._budget_reached(start)) is None:
+                loop_start = time.perf_counter()
+                with self._timed("act"):
+                    actions = agent.explore(obs)
+                with self._timed("env"):
+                    next_obs, next_priv, reward, done, info = env.step(actions)
+                with self._timed("other"):
+                    done = done.bool()
+                    time_outs = info.get("time_outs")
+                    time_outs = torch.zeros_like(done) if time_outs is None else time_outs.bool()
+                    final_obs, final_priv = self._terminal_observations(info, next_obs, next_priv, done)
+                    if cfg.nan_guard and not _all_finite(next_obs, next_priv, reward, final_obs, final_priv):
+                        result = self._nan_stop("observations or rewards from the env")
+                        break
+                    self.replay.add(obs, priv, actions, reward, done & ~time_outs, final_obs, final_priv)
+                    agent.observe(next_obs, next_priv)
+                    ep_return += reward
+                    ep_length += 1
+                    stats.add_episodes(ep_return, ep_length, done, info.get("episode"))
+                    ep_return.masked_fill_(done, 0.0)
+                    ep_length.masked_fill_(done, 0.0)
+                    obs, priv = next_obs, next_priv
+                    self.global_step += 1
+                if self.replay.step > self.agent_cfg.learning_starts:
+                    with self._timed("update"):
+                        metrics = agent.train_step(self.replay)
+                    self.num_updates += self.agent_cfg.num_updates_per_step
+                    if cfg.nan_guard and not _all_finite(*metrics.values()):
+                        result = self._nan_stop(f"losses ({', '.join(metrics)})")
+                        break
+                    stats.add_metrics(metrics)
+                now = time.perf_counter()
+                self.timers["loop"] += now - loop_start
+                if self.global_step - last_log_step >= cfg.log_every_steps:
+                    self._log(writer, bar, stats, now - last_log_time, self.global_step - last_log_step,
+                              self.num_updates - last_log_updates, last_log_timers)
+                    last_log_time, last_log_step, last_log_updates = now, self.global_step, self.num_updates
+                    last_log_timers = dict(self.timers)
+                if now - last_checkpoint >= 60.0 * cfg.checkpoint_every_minutes:
+                    self.save()
+                    last_checkpoint = now
+                self._advance_bar(bar, start)
+        except KeyboardInterrupt:
+            path = self.save()
+            result = RunResult("interrupted", self.global_step, path, f"[runner] interrupted; saved {path}")
+            print(result.message)
+        finally:
+            bar.close()
+            writer.close()
+        if result is not None:
+            return result
+        path = self.save()
+        elapsed = time.perf_counter() - start
+        message = (
+            f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s; saved {path}"
+        )
+        return RunResult(reason, self.global_step, path, message)
+
+    # ---------------------------------------------------------------- logging / progress
+    def _log(self, writer, bar, stats: _IntervalStats, wall: float, steps: int, updates: int, timers_before) -> None:
+        values = stats.pop_means()
+        wall = max(wall, 1e-9)
+        values["perf/env_steps_per_s"] = steps * self.env.num_envs / wall
+        values["perf/updates_per_s"] = updates / wall
+        loop = max(self.timers["loop"] - timers_before["loop"], 1e-9)
+        for name in ("env", "act", "update", "other"):
+            values[f"perf/share_{name}"] = (self.timers[name] - timers_before[name]) / loop
+        for key, value in values.items():
+            writer.add_scalar(key, value, self.global_step)
+        self.last_log = values
+        if "rollout/episode_return" in values:
+            bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
+
+    def _progress_bar(self) -> tqdm:
+        disable = not self.run_cfg.progress_bar
+        if self.run_cfg.steps is not None:
+            return tqdm(total=self.run_cfg.steps, initial=self.global_step, unit="step", disable=disable)
+        return tqdm(total=math.ceil(self.run_cfg.seconds), unit="s", disable=disable)
+
+    def _advance_bar(self, bar: tqdm, start: float) -> None:
+        if self.run_cfg.steps is not None:
+            bar.update(self.global_step - bar.n)
+        else:
+            bar.update(max(0, int(time.perf_counter() - start) - bar.n))
+
+
+def _all_finite(*tensors: torch.Tensor) -> bool:
+    return bool(torch.stack([torch.isfinite(t).all() for t in tensors]).all())
+
+
+class _IntervalStats:
+    """Accumulates episode results and update metrics on device between two log points."""
+
+    def __init__(self, device: torch.device) -> None:
+        self.device = device
+        self._reset()
+
+    def _reset(self) -> None:
+        zero = torch.zeros((), device=self.device)
+        self.return_sum, self.length_sum, self.count = zero.clone(), zero.clone(), zero.clone()
+        self.episode_info: dict[str, list] = defaultdict(list)
+        self.metric_sum: dict[str, torch.Tensor] = {}
+        self.metric_count = 0
+
+    def add_episodes(self, ep_return, ep_length, done, episode_info) -> None:
+        self.return_sum += (ep_return * done).sum()
+        self.length_sum += (ep_length * done).sum()
+        self.count += done.sum()
+        for key, value in (episode_info or {}).items():
+            self.episode_info[key].append(value)
+
+    def add_metrics(self, metrics: dict[str, torch.Tensor]) -> None:
+        for key, value in metrics.items():
+            self.metric_sum[key] = self.metric_sum.get(key, 0.0) + value
+        self.metric_count += 1
+
+    def pop_means(self) -> dict[str, float]:
+        values: dict[str, float] = {}
+        count = float(self.count)
+        if count > 0:
+            values["rollout/episode_return"] = float(self.return_sum) / count
+            values["rollout/episode_length"] = float(self.length_sum) / count
+        for key, items in self.episode_info.items():
+            values[f"episode/{key}"] = sum(float(v) for v in items) / len(items)
+        for key, total in self.metric_sum.items():
+            values[f"train/{key}"] = float(total) / self.metric_count
+        self._reset()
+        return values

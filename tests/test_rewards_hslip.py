@@ -1,0 +1,194 @@
+"""H-SLIP terms on physically obvious cases: virtual legs, compression/rebound, events, slip, gates."""
+
+import math
+from dataclasses import replace
+
+import torch
+
+from gaitspan.rewards.hslip import (
+    HSlipConfig,
+    compression,
+    dynamic_gate,
+    flight,
+    hslip_contributions,
+    hslip_reward,
+    hslip_terms,
+    leg_length_rate,
+    rebound,
+    stance_slip,
+    touchdown,
+    tracking_gate,
+)
+from gaitspan.rewards.state import RewardState, leg_lengths
+
+N, D = 2, 4
+
+
+def cmd(vx: float, vy: float = 0.0, n: int = N) -> torch.Tensor:
+    return torch.tensor([[vx, vy, 0.0]] * n)
+
+
+def test_leg_lengths_levels_root_foot_hip_knee_knee_foot():
+    root = torch.tensor([[0.0, 0.0, 1.0]])
+    hip = torch.tensor([[[0.0, 0.1, 0.9], [0.0, -0.1, 0.9]]])
+    knee = torch.tensor([[[0.0, 0.1, 0.5], [0.0, -0.1, 0.6]]])
+    foot = torch.tensor([[[0.0, 0.1, 0.0], [0.0, -0.1, 0.2]]])
+    lengths = leg_lengths(root, hip, knee, foot)
+    assert lengths.shape == (1, 3, 2)
+    expected = torch.tensor([[[math.sqrt(0.01 + 1.0), math.sqrt(0.01 + 0.64)], [0.4, 0.3], [0.5, 0.4]]])
+    assert torch.allclose(lengths, expected)
+
+
+def test_compression_counts_only_stance_legs_that_shorten():
+    # levels x feet; foot 0 in contact, foot 1 in swing
+    rate = torch.tensor([[[-1.0, -2.0], [0.5, -3.0], [-0.25, 4.0]]])
+    contact = torch.tensor([[True, False]])
+    assert torch.allclose(compression(rate, contact), torch.tensor([[1.0, 0.0, 0.25]]))
+    assert torch.allclose(rebound(rate, contact), torch.tensor([[0.0, 0.5, 0.0]]))
+
+
+def test_leg_length_rate_is_a_finite_difference():
+    now, prev = torch.full((1, 3, 2), 0.80), torch.full((1, 3, 2), 0.82)
+    assert torch.allclose(leg_length_rate(now, prev, 0.02), torch.full((1, 3, 2), -1.0))
+
+
+def _moving_legs(delta: float) -> RewardState:
+    """Standing robot whose every virtual leg changed by ``delta`` m since the last step, high-speed command."""
+    s = RewardState.standing(N, D)
+    s = replace(s, prev_leg_len=s.leg_lengths() - delta, command=cmd(2.0))
+    return replace(s, base_lin_vel=s.command.clone())  # perfect tracking: g_track = 1
+
+
+def test_state_level_compression_and_rebound():
+    dt = 0.02
+    shortening = hslip_terms(_moving_legs(-0.01), HSlipConfig())  # each leg 1 cm shorter: -0.5 m/s
+    lengthening = hslip_terms(_moving_legs(+0.01), HSlipConfig())
+    for level in ("global", "upper", "lower"):
+        assert torch.allclose(shortening[f"comp_{level}"], torch.full((N,), 2 * 0.01 / dt))  # both feet
+        assert torch.allclose(shortening[f"reb_{level}"], torch.zeros(N))
+        assert torch.allclose(lengthening[f"reb_{level}"], torch.full((N,), 2 * 0.01 / dt))
+        assert torch.allclose(lengthening[f"comp_{level}"], torch.zeros(N))
+    airborne = replace(_moving_legs(-0.01), foot_contact=torch.zeros(N, 2, dtype=torch.bool))
+    assert torch.allclose(hslip_terms(airborne, HSlipConfig())["comp_global"], torch.zeros(N))
+
+
+def test_rebound_is_scaled_by_the_tracking_gate():
+    cfg = HSlipConfig()
+    s = _moving_legs(+0.01)
+    err = torch.tensor([0.0, cfg.sigma_track])  # env 1 lags the command by sigma_track
+    s = replace(s, base_lin_vel=s.command - torch.stack((err, torch.zeros(N), torch.zeros(N)), dim=-1))
+    raw = hslip_terms(s, cfg)
+    assert torch.allclose(raw["g_track"], torch.tensor([1.0, math.exp(-1.0)]))
+    parts = hslip_contributions(raw, cfg)
+    expected = cfg.global_slip * raw["g_dyn"] * raw["g_track"] * raw["reb_global"]
+    assert torch.allclose(parts["global_slip_reb"], expected)
+    assert parts["global_slip_reb"][1] < parts["global_slip_reb"][0]
+    # compression is not gated by tracking
+    shortening = replace(s, prev_leg_len=s.leg_lengths() + 0.01)
+    parts_c = hslip_contributions(hslip_terms(shortening, cfg), cfg)
+    assert torch.allclose(parts_c["global_slip_comp"][0], parts_c["global_slip_comp"][1])
+
+
+def test_tracking_gate_values():
+    v = torch.tensor([[1.0, 0.0, 0.3], [1.0 + 0.3, 0.4, 0.0]])  # error 0.5 in env 1
+    assert torch.allclose(tracking_gate(v, cmd(1.0), 0.5), torch.tensor([1.0, math.exp(-1.0)]))
+
+
+def test_dynamic_gate_off_in_seed_range_on_well_above():
+    g = dynamic_gate(torch.tensor([[0.5, 0.0, 0.0], [1.1, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, -2.0, 1.0]]))
+    assert g[0] < 0.01 and g[2] > 0.99 and g[3] > 0.99  # lateral speed counts, yaw rate does not
+    assert abs(g[1].item() - 0.5) < 1e-6
+    speeds = torch.linspace(0.0, 2.5, 30)
+    ramp = dynamic_gate(torch.stack((speeds, torch.zeros(30), torch.zeros(30)), dim=-1))
+    assert torch.all(ramp[1:] > ramp[:-1])
+
+
+def test_touchdown_only_on_the_first_contact_step():
+    sigma = 0.5
+    vel = torch.zeros(4, 2, 3)
+    vel[:, 0, 0], vel[:, 0, 2] = 0.5, -1.0  # left foot: 0.5 m/s planar, vertical speed ignored
+    contact = torch.tensor([[True, False], [True, True], [False, False], [True, False]])
+    last = torch.tensor([[False, False], [True, True], [True, True], [True, False]])
+    r = touchdown(contact, last, vel, sigma)
+    # env 0: new left contact; 1: already in stance; 2: lift-off; 3: stance continues
+    assert torch.allclose(r, torch.tensor([math.exp(-1.0), 0.0, 0.0, 0.0]))
+    both_new = torch.ones(1, 2, dtype=torch.bool)
+    both = touchdown(both_new, ~both_new, torch.zeros(1, 2, 3), sigma)
+    assert both.item() == 2.0
+
+
+def test_flight_only_without_contact():
+    contact = torch.tensor([[False, False], [True, False], [False, False]])
+    t_f = torch.tensor([0.05, 0.05, 0.5])
+    assert torch.allclose(flight(contact, t_f, 0.0), torch.tensor([1.0, 0.0, 1.0]))
+    assert torch.allclose(flight(contact, t_f, 0.1), torch.tensor([0.5, 0.0, 1.0]))
+
+
+def test_stance_slip_penalises_orthogonal_not_along_command():
+    q = torch.tensor([[1.0, 0.0, 0.0, 0.0]] * 4)
+    vel = torch.zeros(4, 2, 3)
+    vel[0, 0, 0] = 0.8  # along the command
+    vel[1, 0, 1] = 0.3  # orthogonal
+    vel[2, 1, 1] = 0.3  # orthogonal, but the right foot is in swing
+    vel[3, 0, :2] = torch.tensor([0.6, 0.3])  # mixed: only 0.3 counts
+    contact = torch.tensor([[True, True], [True, True], [True, False], [True, False]])
+    r = stance_slip(vel, contact, cmd(1.0, n=4), q)
+    assert torch.allclose(r, torch.tensor([0.0, 0.3, 0.0, 0.3]), atol=1e-6)
+
+
+def test_stance_slip_full_planar_speed_at_zero_command():
+    q = torch.tensor([[1.0, 0.0, 0.0, 0.0]])
+    vel = torch.zeros(1, 2, 3)
+    vel[0, 0, :2] = torch.tensor([0.3, 0.4])
+    contact = torch.ones(1, 2, dtype=torch.bool)
+    assert torch.allclose(stance_slip(vel, contact, cmd(0.0, n=1), q), torch.tensor([0.5]))
+
+
+def test_stance_slip_command_follows_the_root_heading():
+    yaw = math.pi / 2  # robot faces world +y, so a forward command points along world +y
+    q = torch.tensor([[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]] * 2)
+    vel = torch.zeros(2, 2, 3)
+    vel[0, 0, 1] = 0.5  # world y: along the command
+    vel[1, 0, 0] = 0.5  # world x: orthogonal
+    contact = torch.tensor([[True, False], [True, False]])
+    assert torch.allclose(stance_slip(vel, contact, cmd(1.0), q), torch.tensor([0.0, 0.5]), atol=1e-6)
+
+
+def test_dynamic_gate_silences_shaping_at_walking_speed_but_not_slip():
+    cfg = HSlipConfig()
+    s = _moving_legs(-0.01)
+    vel = torch.zeros(N, 2, 3)
+    vel[:, 0, 1] = 0.2  # orthogonal stance slip
+    slow = replace(s, command=cmd(0.5), base_lin_vel=cmd(0.5), foot_vel=vel)
+    fast = replace(s, command=cmd(2.0), base_lin_vel=cmd(2.0), foot_vel=vel)
+    _, slow_parts, _ = hslip_reward(slow, cfg)
+    _, fast_parts, _ = hslip_reward(fast, cfg)
+    assert torch.all(slow_parts["global_slip_comp"] < 0.01 * fast_parts["global_slip_comp"])
+    assert torch.allclose(slow_parts["stance_slip"], torch.full((N,), cfg.stance_slip * 0.2))
+    assert torch.allclose(fast_parts["stance_slip"], slow_parts["stance_slip"])
+
+
+def test_level_switches_for_the_ablation():
+    s = _moving_legs(-0.01)
+    full = hslip_terms(s, HSlipConfig())
+    single = hslip_terms(s, HSlipConfig.single_level())
+    double = hslip_terms(s, HSlipConfig.double_level())
+    assert {"comp_global", "comp_upper", "comp_lower"} <= set(full)
+    assert "comp_global" in single and "comp_upper" not in single and "comp_lower" not in single
+    assert "comp_global" not in double and {"comp_upper", "comp_lower"} <= set(double)
+    parts = hslip_contributions(single, HSlipConfig.single_level())
+    assert not any(name.startswith(("slip_up", "slip_low")) for name in parts)
+
+
+def test_hslip_reward_parts_sum_and_lambda_scales():
+    s = replace(_moving_legs(+0.01), foot_contact=torch.tensor([[True, False]] * N))
+    s = replace(s, last_foot_contact=torch.zeros(N, 2, dtype=torch.bool))
+    cfg = HSlipConfig()
+    total, parts, raw = hslip_reward(s, cfg)
+    assert torch.allclose(total, sum(parts.values()))
+    assert torch.all(raw["touchdown"] > 0)
+    doubled, _, _ = hslip_reward(s, replace(cfg, lambda_hslip=2.0))
+    assert torch.allclose(doubled, 2 * total)
+    # the table's single level weight splits into compression and rebound weights
+    half_reb, parts_half, _ = hslip_reward(s, replace(cfg, reb_share=0.5))
+    assert torch.allclose(parts_half["global_slip_reb"], 0.5 * parts["global_slip_reb"])
