@@ -223,7 +223,7 @@ class FastSAC:
         target = project_categorical(target_probs, atoms.expand_as(target_probs), self.cfg.v_min, self.cfg.v_max)
         return target, next_log_prob
 
-    def _critic_loss(self, obs, priv_obs, actions, rewards, terminals, next_obs, next_priv_obs, alpha):
+    def _critic_loss(self, priv_obs, actions, rewards, terminals, next_obs, next_priv_obs, alpha):
         target, next_log_prob = self.critic_target(rewards, terminals, next_obs, next_priv_obs, alpha)
         logits = self.critic(priv_obs, actions).float()
         # Each critic is regressed to the projection of its own target critic's distribution.
@@ -254,7 +254,7 @@ class FastSAC:
         alpha = self.log_alpha.detach().exp()
         with self._autocast():
             critic_loss, next_log_prob, q_mean = self._critic_loss_fn(
-                obs, priv_obs, batch.actions, batch.rewards, batch.terminals, next_obs, next_priv_obs, alpha
+                priv_obs, batch.actions, batch.rewards, batch.terminals, next_obs, next_priv_obs, alpha
             )
         self._step(self.critic_optimizer, critic_loss, self.critic.parameters())
         polyak_update(self.target_critic.parameters(), self.critic.parameters(), cfg.tau)

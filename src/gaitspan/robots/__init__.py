@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+from gaitspan.errors import GaitSpanError
 from gaitspan.robots.configs import ROBOTS
 from gaitspan.robots.model import build_model, build_spec, model_summary, robots_table
 from gaitspan.robots.spec import RobotSpec
 
 
-class UnknownRobotError(ValueError):
+class UnknownRobotError(GaitSpanError, ValueError):
     """A robot name that is not one of ROBOTS."""
 
 

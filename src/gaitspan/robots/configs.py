@@ -240,7 +240,11 @@ T1_23_TORQUE = (7.0, 7.0, *(18.0,) * 8, 25.0, *_T1_23_LEG_TAU, *_T1_23_LEG_TAU)
 # The official T1_23dof.xml gives armature 0.05 to shoulder/elbow pitch and the ankles, none elsewhere:
 # with the seed's hip-yaw kd = 5 explicit PD at 5 ms is then unstable (kd*dt/M = 2.6 > 2). The RL build
 # gives the other joints the 0.01 every joint of holosoma's T1 model has (kd*dt/M <= 1.3).
-_T1_23_ARMATURE_005 = {f"{s}_{j}" for s in ("Left", "Right") for j in ("Shoulder_Pitch", "Elbow_Pitch", "Ankle_Pitch", "Ankle_Roll")}
+_T1_23_ARMATURE_005 = {
+    f"{side}_{joint}"
+    for side in ("Left", "Right")
+    for joint in ("Shoulder_Pitch", "Elbow_Pitch", "Ankle_Pitch", "Ankle_Roll")
+}
 T1_23_ARMATURE = tuple(0.05 if j in _T1_23_ARMATURE_005 else 0.01 for j in T1_23_JOINTS)
 
 _T1_COMMON = dict(
@@ -299,8 +303,8 @@ K1_JOINTS = (
     "Left_Hip_Pitch", "Left_Hip_Roll", "Left_Hip_Yaw", "Left_Knee_Pitch", "Left_Ankle_Pitch", "Left_Ankle_Roll",
     "Right_Hip_Pitch", "Right_Hip_Roll", "Right_Hip_Yaw", "Right_Knee_Pitch", "Right_Ankle_Pitch", "Right_Ankle_Roll",
 )  # fmt: skip
-# Booster's K1 walking gains (booster_deploy RobotCfg K1_CFG joint_stiffness/joint_damping; booster_train
-# uses the same 80 / 2 on the leg motors and 4 / 1 on the head/arm ROB-14 motors).
+# Booster's K1 gains: booster_deploy's RobotCfg K1_CFG (joint_stiffness / joint_damping) and Booster's Isaac Lab
+# K1 actuator config (booster_train style: legs 80/2, "feet" 30/2, arms and head 4/1) agree.
 _K1_LEG_KP, _K1_LEG_KD = (80.0, 80.0, 80.0, 80.0, 30.0, 30.0), (2.0,) * 6
 K1_KP = (*(4.0,) * 10, *_K1_LEG_KP, *_K1_LEG_KP)
 K1_KD = (*(1.0,) * 10, *_K1_LEG_KD, *_K1_LEG_KD)
@@ -336,8 +340,8 @@ k1_22dof = RobotSpec(
     close_feet_threshold=0.15,
     spawn_height=0.57,
     gains_source=(
-        "Booster's published K1 gains (BoosterRobotics/booster_deploy robots K1_CFG: legs 80/2, ankles 30/2,"
-        " head+arms 4/1); no K1 seed exists"
+        "Booster's published K1 gains (booster_deploy K1_CFG = Booster's Isaac Lab K1 actuators: hips/knees"
+        " 80/2, ankles 30/2, head+arms 4/1); no K1 seed exists"
     ),
     ang_vel_obs_scale=1.0,  # no K1 seed: Booster/T1 convention
     dof_vel_obs_scale=0.1,

@@ -65,7 +65,7 @@ def _remove_joints(mjs: mujoco.MjSpec, names: tuple[str, ...]) -> None:
             raise ValueError(f"locked joint {name!r} is not in the model")
         body = joint.parent
         mjs.delete(joint)
-        # g1_23dof parks its 6 absent joints on massless world-level bodies: remove those entirely.
+        # g1_23dof parks its 6 absent joints on 1 g world-level dummy bodies: remove those entirely.
         if body.parent == mjs.worldbody and not body.joints and not body.geoms and not body.bodies:
             mjs.delete(body)
 
@@ -144,10 +144,14 @@ def _add_pd_actuators(mjs: mujoco.MjSpec, spec: RobotSpec) -> None:
 
 
 def _add_foot_sensors(mjs: mujoco.MjSpec, spec: RobotSpec) -> None:
-    """Per foot: '<side>_foot_contact' (1 if the foot subtree touches the floor) and '<side>_foot_force'
-    (net contact force, 3D). Contact sensors read d.contact, so explicit <pair> contacts count too."""
+    """Per foot: '<side>_foot_contact' (number of contacts between the foot's subtree and the floor: > 0 is
+    touching) and '<side>_foot_force' (net contact force, world frame, as MuJoCo reports it: z = -load on
+    that foot). Contact sensors read d.contact, so the G1's explicit <pair> contacts count too."""
     for side, body in zip(SIDES, spec.foot_bodies, strict=True):
-        for suffix, data, reduce in (("contact", _CONTACT_FOUND, _REDUCE_NONE), ("force", _CONTACT_FORCE, _REDUCE_NETFORCE)):
+        for suffix, data, reduce in (
+            ("contact", _CONTACT_FOUND, _REDUCE_NONE),
+            ("force", _CONTACT_FORCE, _REDUCE_NETFORCE),
+        ):
             mjs.add_sensor(
                 name=f"{side}_foot_{suffix}",
                 type=mujoco.mjtSensor.mjSENS_CONTACT,
@@ -379,9 +383,10 @@ def robots_table(*, assets_root: str | os.PathLike | None = None) -> str:
     from gaitspan.robots.configs import ROBOTS
 
     rows = [model_summary(s, assets_root=assets_root) for s in ROBOTS.values()]
-    head = f"{'robot':<10} {'dof':>3} {'mass kg':>7}  {'feet':<40} source model"
+    feet = [" / ".join(r["foot_bodies"]) for r in rows]
+    width = max(len(f) for f in feet)
+    head = f"{'robot':<10} {'dof':>3} {'mass kg':>7}  {'foot bodies':<{width}}  source model"
     lines = [head, "-" * len(head)]
-    for r in rows:
-        feet = " / ".join(r["foot_bodies"])
-        lines.append(f"{r['name']:<10} {r['dof']:>3} {r['mass_kg']:>7.1f}  {feet:<40} {r['source']}")
+    for r, f in zip(rows, feet):
+        lines.append(f"{r['name']:<10} {r['dof']:>3} {r['mass_kg']:>7.1f}  {f:<{width}}  {r['source']}")
     return "\n".join(lines)
