@@ -224,3 +224,51 @@ def test_fastsac_learns_point_mass_reaching(tmp_path):
     print(f"\nreturn: random {random_return:.2f}  trained {trained_return:.2f}  PD oracle {oracle_return:.2f}")
     assert trained_return > 3.0 * random_return
     assert trained_return > 0.7 * oracle_return
+
+
+class OffsetActor(torch.nn.Module):
+    """A composed actor in miniature: a fixed deterministic action plus a learned stochastic residual."""
+
+    def __init__(self, offset: torch.Tensor) -> None:
+        super().__init__()
+        self.residual = GaussianActor(3, 2, (16,))
+        self.register_buffer("offset", offset)
+
+    def forward(self, obs):
+        mean, log_std = self.residual(obs)
+        return mean, log_std, self.offset.expand(obs.shape[0], -1)
+
+
+def test_pluggable_actor_with_action_offset():
+    agent = FastSAC(3, 4, 2, tiny_cfg(), actor=OffsetActor(torch.tensor([0.5, -0.9])))
+    # Zero-initialised residual mean: the deterministic action is the offset itself.
+    torch.testing.assert_close(agent.act(torch.randn(5, 3), deterministic=True), torch.tensor([[0.5, -0.9]] * 5))
+    actions = agent.act(torch.randn(2000, 3))
+    assert (actions >= -1).all() and (actions <= 1).all()  # offset + residual is clipped into the bounds
+    assert (actions[:, 1] == -1).any()  # the clip is active near the lower bound
+    batch = TransitionBatch(
+        torch.randn(16, 3), torch.randn(16, 4), torch.rand(16, 2) * 2 - 1, torch.rand(16), torch.zeros(16),
+        torch.randn(16, 3), torch.randn(16, 4),
+    )
+    before = agent.actor.residual.mean_head.weight.clone()
+    for _ in range(tiny_cfg().policy_frequency):
+        metrics = agent.update(batch)
+    assert not torch.equal(before, agent.actor.residual.mean_head.weight)  # the residual head is trained
+    assert all(torch.isfinite(v) for v in metrics.values())
+
+
+def test_actor_asking_for_raw_obs_gets_them():
+    seen = []
+
+    class RawActor(GaussianActor):
+        wants_raw_obs = True
+
+        def forward(self, obs):
+            seen.append(obs)
+            return super().forward(obs)
+
+    agent = FastSAC(3, 4, 2, tiny_cfg(), actor=RawActor(3, 2, (8,)))
+    agent.observe(torch.randn(100, 3) * 5 + 7, torch.randn(100, 4))  # non-trivial normaliser stats
+    obs = torch.full((2, 3), 7.0)
+    agent.act(obs)
+    torch.testing.assert_close(seen[-1], obs)

@@ -165,3 +165,13 @@ def test_runner_logs_episode_info_and_losses(tmp_path):
 def test_budget_is_required(tmp_path):
     with pytest.raises(ValueError):
         Runner(PointMassReach(NUM_ENVS), tiny_cfg(), RunConfig(), tmp_path)
+
+
+def test_periodic_checkpoints_follow_the_interval(tmp_path):
+    runner = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=12, checkpoint_every_minutes=0.0), tmp_path)
+    saved_steps = []
+    real_save = runner.save
+    runner.save = lambda path=None: saved_steps.append(runner.global_step) or real_save(path)
+    runner.learn()
+    assert saved_steps == list(range(1, 13)) + [12]  # interval 0: after every step, plus the final save
+    assert load_checkpoint(tmp_path / CHECKPOINT_NAME)["global_step"] == 12

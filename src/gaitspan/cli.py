@@ -79,10 +79,17 @@ class Eval:
         return 0
 
 
+def _train_seed():
+    from gaitspan.train.seed_training import TrainSeed
+
+    return TrainSeed
+
+
 SUBCOMMANDS = {
     "assets": Assets,
     "robots": Robots,
     "eval": Eval,
+    "train-seed": _train_seed(),
 }
 
 

@@ -66,10 +66,10 @@ class FastSACConfig:
 def fastsac_preset(name: str) -> FastSACConfig:
     """`paper`: the paper's setup (meant for 4096 envs on a GPU).
 
-    `cpu`: for a 2-core machine with ~64-256 envs: smaller networks (actor 256-128-64, critic 384-192-96),
-    batch 2048, 2 critic steps per env step with an actor step every 2 (one actor step per env step, the
-    paper's actor/critic ratio of 1:4 becomes 1:2 so the few updates still move the policy). All other
-    values as in the paper.
+    `cpu`: for a 2-core machine with ~64-256 envs: smaller networks (actor and critic 256-128-64), batch
+    1024 (2048 with mirrored copies), 2 critic steps per env step with an actor step every 2 (the paper's
+    actor:critic ratio 1:4 becomes 1:2 so the few updates still move the policy). All other values as in
+    the paper. About 10 env steps/s on 2 cores (updates dominate).
     """
     if name == "paper":
         return FastSACConfig()
@@ -77,8 +77,8 @@ def fastsac_preset(name: str) -> FastSACConfig:
         return replace(
             FastSACConfig(),
             actor_hidden_dims=(256, 128, 64),
-            critic_hidden_dims=(384, 192, 96),
-            batch_size=2048,
+            critic_hidden_dims=(256, 128, 64),
+            batch_size=1024,
             num_updates_per_step=2,
             policy_frequency=2,
         )
@@ -136,9 +136,7 @@ class FastSAC:
         self.actor_optimizer = torch.optim.AdamW(self.actor.parameters(), lr=cfg.actor_lr, **opt)
         self.critic_optimizer = torch.optim.AdamW(self.critic.parameters(), lr=cfg.critic_lr, **opt)
         # No weight decay on log alpha: it would pull alpha towards 1 regardless of the entropy target.
-        self.alpha_optimizer = torch.optim.AdamW(
-            [self.log_alpha], lr=cfg.alpha_lr, weight_decay=0.0, betas=cfg.adam_betas, fused=fused
-        )
+        self.alpha_optimizer = torch.optim.AdamW([self.log_alpha], lr=cfg.alpha_lr, weight_decay=0.0, betas=cfg.adam_betas)
         self.num_critic_updates = 0
         self._last_actor_metrics = {
             "actor_loss": torch.zeros((), device=self.device),
@@ -190,7 +188,7 @@ class FastSAC:
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """Actions (N, A) in raw env units for raw observations (normalised here, stats not updated)."""
         with self._autocast():
-            actions, _ = self._sample(self._normalize_obs(obs), deterministic)
+            actions, _ = self._sample(self._actor_input(obs), deterministic)
         return actions
 
     def explore(self, obs: torch.Tensor) -> torch.Tensor:
@@ -204,8 +202,12 @@ class FastSAC:
             self.obs_normalizer.update(obs)
             self.priv_obs_normalizer.update(priv_obs)
 
-    def _normalize_obs(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.obs_normalizer(obs) if self.cfg.obs_normalization else obs
+    def _actor_input(self, obs: torch.Tensor) -> torch.Tensor:
+        """Normalised obs, or raw obs for an actor with `wants_raw_obs = True` (e.g. one holding a frozen seed
+        policy; it can still use `agent.obs_normalizer` for its learned parts)."""
+        if getattr(self.actor, "wants_raw_obs", False) or not self.cfg.obs_normalization:
+            return obs
+        return self.obs_normalizer(obs)
 
     def _normalize_priv_obs(self, priv_obs: torch.Tensor) -> torch.Tensor:
         return self.priv_obs_normalizer(priv_obs) if self.cfg.obs_normalization else priv_obs
@@ -249,7 +251,7 @@ class FastSAC:
         update of the target critics. `batch` holds raw (unnormalised) observations. Returns 0-dim tensors
         (call float() to read; kept on device to avoid a sync per update)."""
         cfg = self.cfg
-        obs, next_obs = self._normalize_obs(batch.obs), self._normalize_obs(batch.next_obs)
+        obs, next_obs = self._actor_input(batch.obs), self._actor_input(batch.next_obs)
         priv_obs, next_priv_obs = self._normalize_priv_obs(batch.priv_obs), self._normalize_priv_obs(batch.next_priv_obs)
         alpha = self.log_alpha.detach().exp()
         with self._autocast():

@@ -5,7 +5,8 @@ The actor contract (what FastSAC needs from any actor, so a composed GaitSpan ac
 where `mean`/`log_std` parameterise the pre-tanh Gaussian (log_std already inside the configured bounds;
 FastSAC clamps again as a safety net) and the optional `action_offset` (raw action units, no gradient
 expected through the sampling) is added after squashing, e.g. the frozen seed's wave action with the
-residual being the stochastic head.
+residual being the stochastic head. An actor with the attribute `wants_raw_obs = True` receives raw
+(unnormalised) observations instead.
 """
 
 from __future__ import annotations

@@ -38,6 +38,9 @@ class EnvConfig:
     rewards: TaskRewardConfig = field(default_factory=TaskRewardConfig.walking)
     min_base_height_frac: float = 0.5  # terminate when the root falls below this share of h*
     max_tilt_cos: float = 0.5  # terminate when projected gravity z rises above -this (tilt > 60 deg)
+    # Clip the per-step total at zero (legged_gym's only_positive_rewards): with exploration noise the penalties
+    # outweigh the task terms early on, and a negative per-step total teaches the policy to fall on purpose.
+    only_positive_rewards: bool = True
     seed: int = 0
 
 
@@ -161,6 +164,8 @@ class LocomotionEnv:
     # ---------------------------------------------------------------- reset
     def reset_all(self) -> tuple[torch.Tensor, torch.Tensor]:
         self._reset(torch.arange(self.num_envs))
+        for buf in self.episode_sums.values():
+            buf.zero_()
         self._kin = self._kinematics()
         self._prev_leg = leg_lengths(self._kin["root_pos"], self._kin["hip_pos"], self._kin["knee_pos"], self._kin["foot_pos"])
         self._prev_foot_pos = self._kin["foot_pos"]
@@ -246,6 +251,8 @@ class LocomotionEnv:
             base_height_target=self.spec.base_height_target, close_feet_threshold=self.spec.close_feet_threshold,
         )
         reward, terms = compute_reward(state, self.cfg.rewards)
+        if self.cfg.only_positive_rewards:
+            reward = reward.clamp(min=0.0)
         self._accumulate(terms, k)
         self._prev_leg, self._prev_foot_pos = state.leg_lengths(), k["foot_pos"]
 
@@ -323,6 +330,10 @@ class LocomotionEnv:
 
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
         return actions[:, self.mirror_perm] * self.mirror_sign
+
+    def set_training_progress(self, progress: float) -> None:
+        """Training progress in [0, 1] (the runner calls this every step): drives the command bias ramp."""
+        self.progress = progress
 
     def state_dict(self) -> dict:
         return {"progress": self.progress}

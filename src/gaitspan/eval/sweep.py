@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import mujoco
 import numpy as np
 import torch
 from tqdm import tqdm
@@ -38,8 +39,12 @@ class SweepConfig:
     extra_env: dict = field(default_factory=dict)
 
 
-def sweep_env(cfg: SweepConfig) -> LocomotionEnv:
-    """An env whose env i holds speed ``speeds[i // envs_per_speed]`` for the whole rollout."""
+def sweep_env(cfg: SweepConfig, model: mujoco.MjModel | None = None) -> LocomotionEnv:
+    """An env whose env i holds speed ``speeds[i // envs_per_speed]`` for the whole rollout.
+
+    ``model``: simulate this compiled model instead of the RL-ready one (sim-to-sim, eval terrains);
+    its own timestep is used, so ``extra_env["substeps"]`` must make ``timestep * substeps = control_dt``.
+    """
     env_cfg = EnvConfig(
         robot=cfg.robot, num_envs=len(cfg.speeds) * cfg.envs_per_speed, nthread=cfg.nthread, terrain=cfg.terrain,
         episode_s=cfg.seconds + 1.0, seed=cfg.seed, backend=cfg.backend,
@@ -47,7 +52,11 @@ def sweep_env(cfg: SweepConfig) -> LocomotionEnv:
         **cfg.extra_env,
     )
     env_cfg.randomization.enabled = cfg.randomization
-    return LocomotionEnv(env_cfg)
+    if model is not None and not math.isclose(model.opt.timestep * env_cfg.substeps, env_cfg.control_dt):
+        raise ValueError(
+            f"model timestep {model.opt.timestep:g} s x {env_cfg.substeps} substeps != control dt {env_cfg.control_dt:g} s"
+        )
+    return LocomotionEnv(env_cfg, model=model)
 
 
 Policy = Callable[[torch.Tensor], torch.Tensor]

@@ -60,6 +60,8 @@ class Runner:
         self.agent = FastSAC.from_env(env, agent_cfg, actor)
         self.replay = self.agent.make_replay_buffer(env.num_envs)
         self.global_step = 0
+        self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
+        self._call_start: float | None = None  # start of the running learn() call
         # Seconds spent per phase; "loop" is the wall-clock of the whole loop (the shares' denominator).
         self.timers: dict[str, float] = {"env": 0.0, "act": 0.0, "update": 0.0, "other": 0.0, "loop": 0.0}
         self.num_updates = 0  # critic gradient steps in this process
@@ -67,6 +69,8 @@ class Runner:
         self.resumed_from: Path | None = None
         if run_cfg.resume:
             self._resume()
+        elif self.checkpoint_path.exists():
+            print(f"[runner] note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
 
     # ---------------------------------------------------------------- checkpoints
     @property
@@ -78,6 +82,7 @@ class Runner:
             "format": 1,
             "agent": self.agent.state_dict(),
             "global_step": self.global_step,
+            "wall_seconds": self.wall_seconds + (time.perf_counter() - self._call_start if self._call_start else 0.0),
             "rng": rng_state(),
             "agent_cfg": dataclasses.asdict(self.agent_cfg),
             "run_cfg": dataclasses.asdict(self.run_cfg),
@@ -96,6 +101,7 @@ class Runner:
         state = load_checkpoint(self.checkpoint_path, map_location=self.device)
         self.agent.load_state_dict(state["agent"])
         self.global_step = int(state["global_step"])
+        self.wall_seconds = float(state.get("wall_seconds", 0.0))
         if "env" in state and hasattr(self.env, "load_state_dict"):
             self.env.load_state_dict(state["env"])
         set_rng_state(state["rng"])
@@ -134,6 +140,13 @@ class Runner:
         obs[done], priv[done] = final_obs, final_priv
         return obs, priv
 
+    def training_progress(self, elapsed: float) -> float:
+        """Share of the budget done, in [0, 1]: drives env curricula (the high-speed command bias ramp).
+        With a step budget it counts steps; otherwise wall-clock over all calls against ``seconds``."""
+        if self.run_cfg.steps:
+            return min(self.global_step / self.run_cfg.steps, 1.0)
+        return min((self.wall_seconds + elapsed) / self.run_cfg.seconds, 1.0)
+
     def _budget_reached(self, start: float) -> str | None:
         if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
             return "steps"
@@ -143,9 +156,10 @@ class Runner:
 
     def _nan_stop(self, what: str) -> RunResult:
         path = self.save(self.log_dir / NAN_CHECKPOINT_NAME)
+        last_good = self.checkpoint_path if self.checkpoint_path.exists() else "none yet"
         message = (
             f"[runner] NaN guard: non-finite {what} at global step {self.global_step}; "
-            f"saved {path} and stopped (last good checkpoint: {self.checkpoint_path})"
+            f"saved {path} and stopped (last good checkpoint: {last_good})"
         )
         print(message)
         return RunResult("nan", self.global_step, path, message)
@@ -164,12 +178,15 @@ class Runner:
         start = last_checkpoint = last_log_time = time.perf_counter()
         last_log_step, last_log_updates, last_log_timers = self.global_step, self.num_updates, dict(self.timers)
         bar = self._progress_bar()
+        self._call_start = start
         result: RunResult | None = None
         obs, priv = env.reset()
         agent.observe(obs, priv)
         try:
             while (reason := self._budget_reached(start)) is None:
                 loop_start = time.perf_counter()
+                if hasattr(env, "set_training_progress"):
+                    env.set_training_progress(self.training_progress(loop_start - start))
                 with self._timed("act"):
                     actions = agent.explore(obs)
                 with self._timed("env"):
@@ -217,6 +234,8 @@ class Runner:
         finally:
             bar.close()
             writer.close()
+        self.wall_seconds += time.perf_counter() - start
+        self._call_start = None
         if result is not None:
             return result
         path = self.save()
@@ -224,6 +243,7 @@ class Runner:
         message = (
             f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s; saved {path}"
         )
+        print(message)
         return RunResult(reason, self.global_step, path, message)
 
     # ---------------------------------------------------------------- logging / progress

@@ -1,0 +1,184 @@
+"""Evaluation subcommands for the ``gaitspan`` command: ``report``, ``play``, and ``eval`` with
+``--sim2sim`` / ``--terrains`` / ``--ramp``. Wire them into ``cli.SUBCOMMANDS``:
+
+    "eval": EvalPlus, "report": Report, "play": Play
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from gaitspan.cli import Eval
+from gaitspan.eval.sim2sim import DEFAULT_VARIANTS
+from gaitspan.eval.terrain import DEFAULT_TERRAINS
+
+
+def _command_line() -> str:
+    return "gaitspan " + shlex.join(sys.argv[1:])
+
+
+@dataclass
+class EvalPlus(Eval):
+    """Speed sweep of one or more policies; optionally also on other simulations, other terrains, and a speed ramp."""
+
+    sim2sim: bool = False  # also run the sweep on the sims in --sim-variants, side by side with the RL-ready one
+    sim_variants: tuple[str, ...] = DEFAULT_VARIANTS  # see gaitspan.eval.sim2sim.VARIANTS
+    terrains: bool = False  # also run the sweep on the eval terrains in --terrain-set (fall rate, tracking error)
+    terrain_set: tuple[str, ...] = DEFAULT_TERRAINS  # KIND:VALUE, e.g. rough:0.04 slope:5 friction:0.3 push:0.6
+    ramp: bool = False  # also a 0 -> --ramp-to m/s ramp (foot trajectories, contacts) per policy
+    ramp_to: float = 2.5
+
+    def run(self) -> int:
+        code = super().run()  # the flat sweep: metrics.json / metrics.csv, and the baseline of the extras
+        if code or not (self.sim2sim or self.terrains or self.ramp):
+            return code
+        import json
+
+        from gaitspan.eval import figures
+        from gaitspan.eval.ramp import RampConfig, ramp_band_metrics, run_ramp
+        from gaitspan.eval.sim2sim import format_side_by_side, get_variant, run_sim2sim
+        from gaitspan.eval.sweep import SweepConfig, sweep_env
+        from gaitspan.eval.terrain import format_terrain_table, parse_terrain, run_terrain_table
+        from gaitspan.policies.loading import load_policy, parse_policy_args
+
+        for v in self.sim_variants if self.sim2sim else ():
+            get_variant(v)  # fail before any rollout
+        terrains = tuple(parse_terrain(t) for t in self.terrain_set) if self.terrains else ()
+        cfg = SweepConfig(
+            robot=self.robot, speeds=self.speeds, envs_per_speed=self.envs, seconds=self.seconds,
+            warmup_s=self.warmup, randomization=self.randomization, terrain=self.terrain, nthread=self.threads,
+            seed=self.seed,
+        )
+        baseline = json.loads((self.out / "metrics.json").read_text())["policies"]
+        env = sweep_env(cfg)
+        extras: dict = {}
+        for name, path in parse_policy_args(self.policy):
+            policy = load_policy(path, env)
+            base = {float(s): m for s, m in baseline[name].items()}  # this sweep = the RL-ready sim on --terrain
+            flat = base if self.terrain == "flat" else None
+            extras[name] = {}
+            if self.sim2sim:
+                table = run_sim2sim(policy, cfg, self.sim_variants, baseline=base)
+                print(f"\nsim-to-sim, {name}:\n{format_side_by_side(table)}")
+                extras[name]["sim2sim"] = table
+            if terrains:
+                table = run_terrain_table(policy, cfg, terrains, baseline=flat)
+                print(f"\nterrains, {name} (fall rate, tracking error [m/s]):\n{format_terrain_table(table)}")
+                extras[name]["terrain"] = table
+            if self.ramp:
+                ramp = run_ramp(policy, RampConfig(robot=self.robot, end_speed=self.ramp_to, seconds=self.seconds,
+                                                   nthread=self.threads, seed=self.seed))
+                stem = self.out / f"ramp_{name}"
+                figures.plot_foot_trajectories(ramp.rollout.foot_pos[:, 0], ramp.speed, f"{stem}_feet")
+                figures.plot_contact_timeline(ramp.rollout.contact[:, 0], ramp.dt, f"{stem}_contacts")
+                extras[name]["ramp_bands"] = {"ramp": ramp_band_metrics(ramp)}
+                print(f"wrote {stem}_feet.png, {stem}_contacts.png")
+        payload = {n: {k: {a: {f"{s:g}": m for s, m in b.items()} for a, b in t.items()} for k, t in e.items()}
+                   for n, e in extras.items()}
+        path = self.out / "extras.json"
+        path.write_text(json.dumps({"command": _command_line(), "policies": payload}, indent=2))
+        print(f"wrote {path}")
+        return 0
+
+
+@dataclass
+class Report:
+    """Sweep (in-distribution and OOD speeds), speed ramp and terrain table of policies, as one offline HTML page."""
+
+    policy: tuple[str, ...]  # PATH or NAME=PATH, several for a side-by-side report
+    robot: str = "g1_29dof"
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.2, 2.5)
+    envs: int = 4  # envs per speed
+    seconds: float = 20.0
+    warmup: float = 5.0
+    randomization: bool = True
+    ramp_to: float = 2.5
+    ramp_seconds: float = 20.0
+    terrains: tuple[str, ...] = DEFAULT_TERRAINS  # pass --terrains with nothing after it to skip the table
+    terrain_speeds: tuple[float, ...] = (0.5, 1.0)
+    sim2sim: tuple[str, ...] = ()  # e.g. --sim2sim rl-ready official
+    threads: int = 0
+    seed: int = 0
+    keep_pdf: bool = False  # also keep each figure's PDF next to its PNG
+    out: Path = Path("out/report")
+
+    def run(self) -> int:
+        from gaitspan.eval.report import ReportConfig, write_report
+        from gaitspan.eval.sim2sim import get_variant
+        from gaitspan.eval.terrain import parse_terrain
+        from gaitspan.policies.loading import parse_policy_args
+
+        for t in self.terrains:
+            parse_terrain(t)
+        for v in self.sim2sim:
+            get_variant(v)
+        cfg = ReportConfig(
+            robot=self.robot, speeds=self.speeds, envs_per_speed=self.envs, seconds=self.seconds, warmup_s=self.warmup,
+            randomization=self.randomization, ramp_to=self.ramp_to, ramp_seconds=self.ramp_seconds,
+            terrains=self.terrains, terrain_speeds=self.terrain_speeds, sim2sim=self.sim2sim, nthread=self.threads,
+            seed=self.seed,
+        )
+        page = write_report(parse_policy_args(self.policy), cfg, self.out, _command_line(), keep_pdf=self.keep_pdf)
+        print(f"wrote {page}")
+        return 0
+
+
+@dataclass
+class Play:
+    """Render one env under a speed ramp to an mp4 (offscreen, CPU: EGL or OSMesa)."""
+
+    policy: str  # ONNX seed or GaitSpan checkpoint
+    robot: str = "g1_29dof"
+    speed_ramp: str = "0:2.5"  # START:END in m/s over --seconds (or one number: constant command)
+    seconds: float = 10.0
+    terrain: str = "flat"  # any eval terrain, e.g. rough:0.04, slope:5
+    randomization: bool = False
+    width: int = 640
+    height: int = 480
+    fps: int = 25
+    threads: int = 1
+    seed: int = 0
+    out: Path = Path("run.mp4")
+
+    def run(self) -> int:
+        from gaitspan.eval.ramp import RampConfig, parse_ramp
+        from gaitspan.eval.terrain import parse_terrain
+        from gaitspan.eval.video import VideoConfig, record_ramp, write_mp4
+        from gaitspan.policies.loading import load_policy, parse_policy_args
+
+        start, end = parse_ramp(self.speed_ramp)
+        terrain = parse_terrain(self.terrain)
+        (_, path), = parse_policy_args([self.policy])
+        cfg = RampConfig(robot=self.robot, start_speed=start, end_speed=end, seconds=self.seconds,
+                         randomization=self.randomization, nthread=self.threads, seed=self.seed)
+        video = VideoConfig(width=self.width - self.width % 2, height=self.height - self.height % 2, fps=self.fps)
+        frames, result = record_ramp(lambda env: load_policy(path, env), cfg, video, terrain)
+        write_mp4(frames, self.out, video.fps)
+        fell = bool(result.rollout.fallen[-1, 0])
+        print(f"wrote {self.out} ({len(frames)} frames, {len(frames) / video.fps:.1f} s{', the robot fell' if fell else ''})")
+        return 0
+
+
+EVAL_SUBCOMMANDS = {"eval": EvalPlus, "report": Report, "play": Play}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``gaitspan`` with these subcommands in place (until cli.SUBCOMMANDS carries them)."""
+    import tyro
+
+    from gaitspan.cli import SUBCOMMANDS
+    from gaitspan.errors import GaitSpanError
+
+    cmd = tyro.extras.subcommand_cli_from_dict({**SUBCOMMANDS, **EVAL_SUBCOMMANDS}, args=argv, prog="gaitspan")
+    try:
+        return int(cmd.run() or 0)
+    except GaitSpanError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

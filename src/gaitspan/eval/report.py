@@ -1,0 +1,275 @@
+"""``gaitspan report``: sweep, ramp, terrains (and optionally sim-to-sim) of one or more policies, as
+figures, ``metrics.json`` and ONE self-contained HTML page (PNGs inlined as base64, no external links),
+readable offline.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import datetime
+import html
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from gaitspan.eval import figures
+from gaitspan.eval.ramp import RampConfig, RampResult, ramp_band_metrics, run_ramp
+from gaitspan.eval.sim2sim import VARIANTS, run_sim2sim
+from gaitspan.eval.sweep import IN_DISTRIBUTION_MAX, TABLE_COLUMNS, SweepConfig, run_sweep, sweep_env, write_metrics
+from gaitspan.eval.terrain import DEFAULT_TERRAINS, parse_terrain, run_terrain_table
+
+SPEED_FIGURES = ("tracking_error", "mean_flight_time", "mean_power", "mean_forward_velocity", "fall_rate")
+WAVE_SCALE_ATTRS = ("wave_scales", "scales", "rhythm_scales")  # where a GaitSpan policy may keep rho_k
+
+
+@dataclass
+class ReportConfig:
+    robot: str = "g1_29dof"
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 2.2, 2.5)  # above IN_DISTRIBUTION_MAX is marked OOD
+    envs_per_speed: int = 4
+    seconds: float = 20.0
+    warmup_s: float = 5.0
+    randomization: bool = True
+    ramp_to: float = 2.5  # m/s, the ramp runs 0 -> ramp_to over ramp_seconds (nominal physics, 1 env)
+    ramp_seconds: float = 20.0
+    contact_window_s: float = 4.0  # contact timelines show this much steady state per speed
+    terrains: tuple[str, ...] = DEFAULT_TERRAINS  # () skips the robustness table
+    terrain_speeds: tuple[float, ...] = (0.5, 1.0)
+    sim2sim: tuple[str, ...] = ()  # e.g. ("rl-ready", "official")
+    nthread: int = 0
+    seed: int = 0
+
+    def sweep(self, speeds: tuple[float, ...] | None = None) -> SweepConfig:
+        return SweepConfig(
+            robot=self.robot, speeds=speeds or self.speeds, envs_per_speed=self.envs_per_speed, seconds=self.seconds,
+            warmup_s=self.warmup_s, randomization=self.randomization, nthread=self.nthread, seed=self.seed,
+        )
+
+
+# ----------------------------------------------------------------------------- running
+
+
+def evaluate(policies: list[tuple[str, Path]], cfg: ReportConfig, progress: bool = True) -> dict:
+    """Everything the page shows, per policy: sweep metrics and rollouts, ramp, terrain and sim2sim tables."""
+    from gaitspan.policies.loading import load_policy
+
+    env = sweep_env(cfg.sweep())
+    out: dict = {}
+    for name, path in policies:
+        policy = load_policy(path, env)
+        print(f"[{name}] speed sweep {list(cfg.speeds)} x {cfg.envs_per_speed} envs, {cfg.seconds:g} s")
+        sweep = run_sweep(policy, cfg.sweep(), env=env, progress=progress)
+        print(f"[{name}] ramp 0 -> {cfg.ramp_to:g} m/s over {cfg.ramp_seconds:g} s")
+        ramp_cfg = RampConfig(robot=cfg.robot, end_speed=cfg.ramp_to, seconds=cfg.ramp_seconds, nthread=cfg.nthread,
+                              seed=cfg.seed)
+        ramp = run_ramp(policy, ramp_cfg, progress=progress)
+        entry = {"policy": policy, "path": str(path), "sweep": sweep, "ramp": ramp, "ramp_bands": ramp_band_metrics(ramp)}
+        sub = tuple(s for s in cfg.terrain_speeds)
+        flat = {s: sweep["metrics"][s] for s in sub} if set(sub) <= set(sweep["metrics"]) else None
+        if cfg.terrains:
+            print(f"[{name}] terrains {list(cfg.terrains)} at {list(sub)} m/s")
+            terrains = tuple(parse_terrain(t) for t in cfg.terrains)
+            entry["terrain"] = run_terrain_table(policy, cfg.sweep(sub), terrains, baseline=flat, progress=progress)
+        if cfg.sim2sim:
+            print(f"[{name}] sim2sim {list(cfg.sim2sim)} at {list(sub)} m/s")
+            entry["sim2sim"] = run_sim2sim(policy, cfg.sweep(sub), cfg.sim2sim, baseline=flat, progress=progress)
+        out[name] = entry
+    return out
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _steady_contact(rollout, warmup_s: float, window_s: float) -> np.ndarray:
+    """(T, 2) contacts of the first env that never fell (env 0 if all did), ``window_s`` after warm-up."""
+    ok = np.nonzero(~rollout.fallen.any(axis=0))[0]
+    env = int(ok[0]) if ok.size else 0
+    start = int(round(warmup_s / rollout.dt))
+    start = min(start, max(rollout.contact.shape[0] - 1, 0))
+    return rollout.contact[start : start + int(round(window_s / rollout.dt)), env]
+
+
+def plot_ramp_velocity(ramp: RampResult, out_path: Path, title: str | None = None) -> Path:
+    """Commanded forward speed and measured base vx (env 0) over the ramp."""
+    fig = Figure(figsize=(6.0, 2.6))
+    ax = fig.add_subplot()
+    vx = np.where(ramp.rollout.fallen[:, 0], np.nan, ramp.rollout.base_lin_vel[:, 0, 0])
+    ax.plot(ramp.time, vx, color="tab:blue", linewidth=0.8, label="base vx")
+    ax.plot(ramp.time, ramp.speed, color="k", linestyle="--", linewidth=1.0, label="command")
+    ax.axhline(IN_DISTRIBUTION_MAX, color="0.6", linewidth=0.6, linestyle=":")
+    ax.set_xlabel("Time [s]")
+    ax.set_ylabel("Forward speed [m/s]")
+    ax.legend(fontsize=8, frameon=False)
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=130, bbox_inches="tight")
+    return out_path
+
+
+def _coefficients(policy, speeds: np.ndarray):
+    """(alpha (S, K), scales (K,)) of a policy that exposes ``coefficient_field(speeds)``, else None."""
+    if not hasattr(policy, "coefficient_field"):
+        return None
+    import torch
+
+    with torch.no_grad():
+        alpha = policy.coefficient_field(torch.as_tensor(speeds, dtype=torch.float32))
+    alpha = np.asarray(alpha.detach().cpu() if hasattr(alpha, "detach") else alpha, dtype=float)
+    scales = next((getattr(policy, a) for a in WAVE_SCALE_ATTRS if hasattr(policy, a)), None)
+    scales = np.arange(alpha.shape[1]) if scales is None else np.asarray(scales, dtype=float).ravel()
+    return alpha, scales
+
+
+def make_figures(results: dict, cfg: ReportConfig, fig_dir: Path) -> dict[str, list[tuple[str, Path]]]:
+    """Section name -> [(caption, png)]."""
+    metrics = {name: r["sweep"]["metrics"] for name, r in results.items()}
+    sections: dict[str, list[tuple[str, Path]]] = {"Metrics vs commanded speed": [], "Contact timelines": [],
+                                                   "Speed ramp": [], "GaitWave coefficients": []}
+    for metric in SPEED_FIGURES:
+        png, _ = figures.plot_metric_vs_speed(metrics, metric, fig_dir / f"{metric}_vs_speed", ood_from=IN_DISTRIBUTION_MAX)
+        sections["Metrics vs commanded speed"].append((figures.METRIC_LABELS.get(metric, metric), png))
+    for i, (name, r) in enumerate(results.items()):
+        contacts = {s: _steady_contact(ro, cfg.warmup_s, cfg.contact_window_s) for s, ro in r["sweep"]["rollouts"].items()}
+        dt = next(iter(r["sweep"]["rollouts"].values())).dt
+        png, _ = figures.plot_contact_timelines(contacts, dt, fig_dir / f"contacts_{i}", title=name)
+        sections["Contact timelines"].append((f"{name}: left (red) / right (blue) foot contact, "
+                                              f"{cfg.contact_window_s:g} s after warm-up", png))
+        ramp: RampResult = r["ramp"]
+        png, _ = figures.plot_foot_trajectories(ramp.rollout.foot_pos[:, 0], ramp.speed, fig_dir / f"ramp_feet_{i}",
+                                                title=f"{name}: feet over the 0 -> {cfg.ramp_to:g} m/s ramp")
+        sections["Speed ramp"].append((f"{name}: foot trajectories (side view)", png))
+        png, _ = figures.plot_contact_timeline(ramp.rollout.contact[:, 0], ramp.dt, fig_dir / f"ramp_contacts_{i}",
+                                               title=f"{name}: contacts over the ramp")
+        sections["Speed ramp"].append((f"{name}: contacts over the ramp", png))
+        png = plot_ramp_velocity(ramp, fig_dir / f"ramp_velocity_{i}.png", title=f"{name}: command vs base velocity")
+        sections["Speed ramp"].append((f"{name}: tracking over the ramp", png))
+        grid = np.linspace(0.0, max(cfg.speeds), 51)
+        coeff = _coefficients(r["policy"], grid)
+        if coeff is not None:
+            png, _ = figures.plot_coefficient_heatmap(grid, coeff[0], coeff[1], fig_dir / f"coefficients_{i}", title=name)
+            sections["GaitWave coefficients"].append((f"{name}: wave coefficients over speed", png))
+    return {k: v for k, v in sections.items() if v}
+
+
+# ----------------------------------------------------------------------------- HTML
+
+
+def _num(x, digits: int = 3) -> str:
+    return "&ndash;" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
+
+
+def _table(head: list[str], rows: list[tuple[list[str], str]]) -> str:
+    th = "".join(f"<th>{h}</th>" for h in head)
+    body = "".join(f"<tr class='{cls}'>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>" for cells, cls in rows)
+    return f"<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def metrics_table(results: dict) -> str:
+    cols = [*TABLE_COLUMNS, ("cost_of_transport", "CoT"), ("stride_frequency", "stride_Hz")]
+    rows = []
+    for name, r in results.items():
+        for s, m in r["sweep"]["metrics"].items():
+            tag = " <span class='ood'>OOD</span>" if m.get("ood") else ""
+            rows.append(([html.escape(name), f"{s:g}{tag}", *(_num(m.get(k)) for k, _ in cols)], "oodrow" if m.get("ood") else ""))
+    return _table(["policy", "cmd [m/s]", *(label for _, label in cols)], rows)
+
+
+def per_speed_table(per_key: Mapping[str, Mapping[float, Mapping]], first: str, keys=(("fall_rate", "falls"),
+                    ("tracking_error", "err"))) -> str:
+    """Rows: terrain / variant; per speed a block of ``keys`` columns; rows with falls are flagged."""
+    speeds = sorted({s for per in per_key.values() for s in per})
+    head = [first] + [f"{label} @ {s:g}" for s in speeds for _, label in keys]
+    rows = []
+    for name, per in per_key.items():
+        cells = [_num(per.get(s, {}).get(k), 2 if k == "fall_rate" else 3) for s in speeds for k, _ in keys]
+        falls = any(per.get(s, {}).get("fall_rate", 0) > 0 for s in speeds)
+        rows.append(([html.escape(name), *cells], "bad" if falls else ""))
+    return _table(head, rows)
+
+
+def _img(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+CSS = """body{font-family:system-ui,sans-serif;margin:24px auto;max-width:1150px;color:#222}
+h1{font-size:22px}h2{font-size:18px;border-bottom:1px solid #ccc;padding-bottom:4px;margin-top:28px}
+table{border-collapse:collapse;font-size:13px;margin:8px 0}th,td{border:1px solid #ddd;padding:3px 7px;text-align:right}
+th{background:#f2f2f2}td:first-child{text-align:left}tr.oodrow{background:#eee}tr.bad td:first-child{color:#b00}
+.ood{background:#777;color:#fff;border-radius:3px;padding:0 4px;font-size:11px}
+pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:12px}.figs{display:flex;flex-wrap:wrap;gap:12px}
+figure{margin:0;max-width:100%}figure img{max-width:100%;border:1px solid #eee}figcaption{font-size:12px;color:#555}"""
+
+
+def render_html(results: dict, cfg: ReportConfig, sections: dict, command: str, environment: dict) -> str:
+    parts = [f"<h1>GaitSpan report: {html.escape(cfg.robot)}</h1>",
+             f"<p>Generated {datetime.datetime.now().isoformat(timespec='seconds')}. Speeds above "
+             f"{IN_DISTRIBUTION_MAX:g} m/s are outside GaitSpan's training range (<span class='ood'>OOD</span>). "
+             f"{cfg.envs_per_speed} envs per speed, {cfg.seconds:g} s each, metrics after {cfg.warmup_s:g} s, "
+             f"domain randomization {'on' if cfg.randomization else 'off'}.</p>",
+             "<h2>Command</h2>", f"<pre>{html.escape(command)}</pre>",
+             "<h2>Policies</h2>",
+             _table(["name", "file"], [([html.escape(n), html.escape(r["path"])], "") for n, r in results.items()]),
+             "<h2>Metrics per commanded speed</h2>", metrics_table(results)]
+    for title, figs in sections.items():
+        parts.append(f"<h2>{html.escape(title)}</h2><div class='figs'>")
+        parts += [f"<figure><img alt='{html.escape(c)}' src='{_img(p)}'><figcaption>{html.escape(c)}</figcaption></figure>"
+                  for c, p in figs]
+        parts.append("</div>")
+        if title == "Speed ramp":
+            for name, r in results.items():
+                parts.append(f"<p>{html.escape(name)}: metrics per 0.5 m/s band of the ramp command</p>")
+                parts.append(per_speed_table({"ramp": r["ramp_bands"]}, "", (("tracking_error", "err"),
+                                             ("flight_fraction", "flight"), ("mean_power", "W"))))
+    if any("terrain" in r for r in results.values()):
+        parts.append("<h2>Terrain robustness (not seen in training)</h2><p>Fall rate and tracking error [m/s] per "
+                     "terrain and commanded speed; rows with falls in red.</p>")
+        for name, r in results.items():
+            parts += [f"<h3>{html.escape(name)}</h3>", per_speed_table(r["terrain"], "terrain")]
+    if any("sim2sim" in r for r in results.values()):
+        parts.append("<h2>Sim-to-sim</h2><ul>" + "".join(
+            f"<li><b>{html.escape(v)}</b>: {html.escape(VARIANTS[v].describe())}</li>" for v in cfg.sim2sim) + "</ul>")
+        keys = (("mean_forward_velocity", "v_fwd"), ("tracking_error", "err"), ("fall_rate", "falls"))
+        for name, r in results.items():
+            parts += [f"<h3>{html.escape(name)}</h3>", per_speed_table(r["sim2sim"], "simulation", keys)]
+    parts += ["<h2>Configuration</h2>", f"<pre>{html.escape(json.dumps(dataclasses.asdict(cfg), indent=2))}</pre>",
+              f"<pre>{html.escape(json.dumps(environment, indent=2))}</pre>"]
+    return ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>GaitSpan report "
+            f"{html.escape(cfg.robot)}</title><style>{CSS}</style></head><body>{''.join(parts)}</body></html>")
+
+
+def _environment() -> dict:
+    import mujoco
+    import torch
+
+    import gaitspan
+
+    return {"gaitspan": gaitspan.__version__, "mujoco": mujoco.__version__, "torch": torch.__version__}
+
+
+def write_report(policies: list[tuple[str, Path]], cfg: ReportConfig, out_dir: Path, command: str,
+                 keep_pdf: bool = False, progress: bool = True) -> Path:
+    """Run everything and write ``out_dir/report.html`` (+ metrics.json/csv, report.json, figures/*.png)."""
+    out_dir = Path(out_dir)
+    results = evaluate(policies, cfg, progress=progress)
+    sections = make_figures(results, cfg, out_dir / "figures")
+    if not keep_pdf:
+        for pdf in (out_dir / "figures").glob("*.pdf"):
+            pdf.unlink()
+    write_metrics(out_dir, {n: r["sweep"]["metrics"] for n, r in results.items()}, cfg.sweep(), command)
+    extra = {n: {k: {str(a): {f"{s:g}": m for s, m in b.items()} for a, b in r[k].items()}
+                 for k in ("terrain", "sim2sim") if k in r} for n, r in results.items()}
+    for n, r in results.items():
+        extra[n]["ramp_bands"] = {f"{s:g}": m for s, m in r["ramp_bands"].items()}
+    (out_dir / "report.json").write_text(json.dumps({"command": command, "config": dataclasses.asdict(cfg),
+                                                     "policies": extra}, indent=2))
+    page = out_dir / "report.html"
+    page.write_text(render_html(results, cfg, sections, command, _environment()))
+    return page

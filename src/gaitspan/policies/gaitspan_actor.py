@@ -1,0 +1,346 @@
+"""The composed GaitSpan actor (paper Sec. 3.1-3.2) and its deployable, checkpointable wrapper.
+
+    a_seed^(k) = pi_seed(s^(k), R_seed(v))          frozen seed, K phase scales, one batched call, no gradient
+    alpha      = memory(s, v)                        hierarchical coefficient memory (gaitwave.CoefficientMemory)
+    a_wave     = sum_k alpha_k a_seed^(k)            the base action, differentiable in the memory only
+    a          = clip(a_wave + scale * tanh(u), low, high),  u ~ N(mean, exp(log_std)) from the residual head
+
+The actor observation is the seed's observation (its `ObsLayout`, first `layout.dim` columns) followed by the
+env's "wave_phase" block (`gaitwave.wave_phase_features`, 4 per scale) at `wave_phase_start`. The seed reads
+the *raw* observation with its phase features replaced per scale and its command clamped into its trained box
+(R_seed); the memory and the residual read the *normalised* observation and the true command.
+
+Variants (`GaitSpanActorConfig.variant`): gaitspan (full); vanilla (seed-residual, Sec. 3.1: one seed query at
+its own phase, alpha = 1, no memory, no wave_phase block); single_scale (one resolution of 16 bins, the
+supplement's "learned single-scale variant with 16 bins"); global (one unit over the whole speed range, the
+supplement's "single global mapping"); hard_partition (8 bins, one-hot retrieval).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from gaitspan.algos.networks import GaussianActor
+from gaitspan.envs.observations import ObsLayout, ObsTerm
+from gaitspan.errors import ObservationSizeError
+from gaitspan.policies.gaitwave import DEFAULT_SCALES, CoefficientMemory, MemoryConfig, split_wave_phase_features
+from gaitspan.policies.seed import FrozenMLP, SeedPolicy, export_onnx
+
+PAYLOAD_FORMAT = "gaitspan-policy-v1"
+VARIANTS = ("gaitspan", "vanilla", "single_scale", "global", "hard_partition")
+_VARIANT_MEMORY = {"single_scale": dict(resolutions=(16,)), "global": dict(resolutions=(1,)),
+                   "hard_partition": dict(resolutions=(8,), retrieval="hard")}
+
+
+@dataclass
+class GaitSpanActorConfig:
+    variant: str = "gaitspan"
+    scales: tuple[float, ...] = DEFAULT_SCALES  # rho_k; rho_0 = 1 is the seed's own rhythm
+    memory: MemoryConfig = field(default_factory=MemoryConfig)  # the variant fixes resolutions / retrieval
+    residual_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    layer_norm: bool = True
+    log_std_min: float = -5.0
+    log_std_max: float = 0.0
+    residual_log_std_init: float | None = None  # None: mid-range, as GaussianActor
+    seed_action_input_scale: float = 0.25  # a_seed^(0) enters the residual as joint-target radians
+    default_command_bound: float = 1.0  # |vx|, |vy| box for R_seed where the seed's metadata gives none
+    wave_phase_start: int | None = None  # column of the wave_phase block; None: right after the seed layout
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown GaitSpan variant {self.variant!r} (choose from {', '.join(VARIANTS)})")
+        if not self.scales or self.scales[0] != 1.0:
+            raise ValueError(f"scales must start with 1.0 (the seed's own rhythm), got {self.scales}")
+
+    @property
+    def wave_scales(self) -> tuple[float, ...]:
+        """The scales the env must encode in its wave_phase block (none for vanilla)."""
+        return () if self.variant == "vanilla" else tuple(self.scales)
+
+    def memory_config(self) -> MemoryConfig | None:
+        if self.variant == "vanilla":
+            return None
+        return replace(self.memory, **_VARIANT_MEMORY.get(self.variant, {}))
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> GaitSpanActorConfig:
+        data = dict(data)
+        memory = dict(data.pop("memory", {}))
+        memory = MemoryConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in memory.items()})
+        data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return cls(**data, memory=memory)
+
+
+class GaitSpanActor(nn.Module):
+    """forward(obs_norm, obs_raw) -> (mean, log_std, base_action): FastSAC's composed-actor contract."""
+
+    def __init__(
+        self, seed: SeedPolicy, layout: ObsLayout | None, obs_dim: int, action_dim: int,
+        cfg: GaitSpanActorConfig | None = None,
+    ) -> None:
+        super().__init__()
+        self.cfg = cfg = cfg or GaitSpanActorConfig()
+        self.seed = seed  # frozen: buffers only, always eval
+        self.layout = layout = layout if layout is not None else seed.layout
+        if layout.dim != seed.obs_dim:
+            raise ObservationSizeError(f"seed layout has width {layout.dim}, seed expects {seed.obs_dim}")
+        if action_dim != seed.action_dim:
+            raise ValueError(f"actor has {action_dim} actions but the seed outputs {seed.action_dim}")
+        self.obs_dim, self.action_dim = obs_dim, action_dim
+        self.scales = cfg.wave_scales
+        self.num_waves = max(len(self.scales), 1)
+        self.wave_phase_start = layout.dim if cfg.wave_phase_start is None else cfg.wave_phase_start
+        wave_end = self.wave_phase_start + 4 * len(self.scales)
+        if obs_dim < max(layout.dim, wave_end):
+            raise ObservationSizeError(
+                f"actor observation of width {obs_dim} cannot hold the seed layout ({layout.dim}) and the "
+                f"wave_phase block ({4 * len(self.scales)} columns at {self.wave_phase_start})"
+            )
+
+        # R_seed: the seed's trained command box; +-default for vx, vy where its metadata does not say.
+        bounds = seed.metadata.command_bounds()
+        fallback = torch.tensor([[-cfg.default_command_bound] * 2, [cfg.default_command_bound] * 2])
+        bounds[:, :2] = torch.where(bounds[:, :2].isinf(), fallback, bounds[:, :2])
+        self.register_buffer("command_low", bounds[0], persistent=False)
+        self.register_buffer("command_high", bounds[1], persistent=False)
+        lin, yaw = layout.slice("command_lin_vel"), layout.slice("command_ang_vel")
+        command_cols = [*range(lin.start, lin.stop), *range(yaw.start, yaw.stop)]
+        self.register_buffer("command_columns", torch.tensor(command_cols), persistent=False)  # vx, vy, yaw
+        obs_scale = [layout.scale("command_lin_vel")] * 2 + [layout.scale("command_ang_vel")]
+        self.register_buffer("command_obs_scale", torch.tensor(obs_scale), persistent=False)
+        # The memory's state features: the normalised observation without the command (it gets the true one).
+        state_cols = sorted(set(range(obs_dim)) - set(command_cols))
+        self.register_buffer("memory_state_columns", torch.tensor(state_cols), persistent=False)
+
+        memory_cfg = cfg.memory_config()
+        self.memory = CoefficientMemory(len(state_cols), len(self.scales), memory_cfg) if memory_cfg else None
+        self.residual = GaussianActor(
+            obs_dim + action_dim, action_dim, cfg.residual_hidden_dims, cfg.layer_norm, cfg.log_std_min, cfg.log_std_max
+        )  # zero mean head: a = a_wave at start
+        if cfg.residual_log_std_init is not None:
+            unit = 2 * (cfg.residual_log_std_init - cfg.log_std_min) / (cfg.log_std_max - cfg.log_std_min) - 1
+            with torch.no_grad():
+                self.residual.log_std_head.bias.fill_(float(torch.atanh(torch.tensor(unit).clamp(-0.999, 0.999))))
+
+    # -------------------------------------------------------------------------------------------- inputs
+    def command(self, obs_raw: torch.Tensor) -> torch.Tensor:
+        """(N, 3) true (vx, vy, yaw rate) command, read from the raw observation."""
+        return obs_raw[..., self.command_columns] / self.command_obs_scale
+
+    def memory_state(self, obs_norm: torch.Tensor) -> torch.Tensor:
+        """(N, F) state features of the memory (for `memory.field` heatmaps, pass one such row)."""
+        return obs_norm[..., self.memory_state_columns]
+
+    def seed_observations(self, obs_raw: torch.Tensor) -> torch.Tensor:
+        """(K, N, D) what the seed sees: its raw observation, command clamped, phase features per scale."""
+        seed_cmd = torch.maximum(torch.minimum(self.command(obs_raw), self.command_high), self.command_low)
+        obs = self.layout.with_command(obs_raw[..., : self.layout.dim], seed_cmd)
+        if not self.scales:
+            return obs[None]
+        block = obs_raw[..., self.wave_phase_start : self.wave_phase_start + 4 * len(self.scales)]
+        sin, cos = split_wave_phase_features(block, len(self.scales))  # (N, K, 2) each
+        # Written as features, not through with_phase(atan2(sin, cos)): at rho = 1 the seed then sees its own
+        # observation bit for bit.
+        out = obs[None].expand(len(self.scales), *obs.shape).clone()
+        for name, value in (("sin_phase", sin), ("cos_phase", cos)):
+            out[..., self.layout.slice(name)] = value.transpose(0, 1) * self.layout.scale(name)
+        return out
+
+    def seed_waves(self, obs_raw: torch.Tensor) -> torch.Tensor:
+        """(K, N, A) canonical action waves: the frozen seed on all K * N observations in one call."""
+        with torch.no_grad(), torch.autocast(device_type=obs_raw.device.type, enabled=False):
+            obs = self.seed_observations(obs_raw.float())
+            return self.seed(obs.reshape(-1, self.layout.dim)).reshape(*obs.shape[:-1], self.action_dim)
+
+    # ------------------------------------------------------------------------------------------- outputs
+    def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor]:
+        """a_seed (K, N, A), alpha (N, K), a_wave (N, A), mean and log_std (N, A) of the residual head."""
+        if obs_raw.shape[-1] != self.obs_dim or obs_norm.shape[-1] != self.obs_dim:
+            raise ObservationSizeError(
+                f"GaitSpan actor expects observations of width {self.obs_dim}, got {obs_norm.shape[-1]} "
+                f"(normalised) and {obs_raw.shape[-1]} (raw)"
+            )
+        a_seed = self.seed_waves(obs_raw)
+        if self.memory is None:
+            alpha = torch.ones(obs_raw.shape[0], 1, dtype=a_seed.dtype, device=a_seed.device)
+            a_wave = a_seed[0]
+        else:
+            alpha = self.memory(self.memory_state(obs_norm), self.command(obs_raw))
+            a_wave = torch.einsum("nk,kna->na", alpha.to(a_seed.dtype), a_seed)
+        residual_in = torch.cat([obs_norm, (a_seed[0] * self.cfg.seed_action_input_scale).to(obs_norm.dtype)], -1)
+        mean, log_std = self.residual(residual_in)
+        return {"a_seed": a_seed, "alpha": alpha, "a_wave": a_wave, "mean": mean, "log_std": log_std}
+
+    def forward(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        parts = self.forward_parts(obs_norm, obs_raw)
+        return parts["mean"], parts["log_std"], parts["a_wave"]
+
+    def deterministic_action(
+        self, obs_norm: torch.Tensor, obs_raw: torch.Tensor, bounds: tuple[torch.Tensor, torch.Tensor]
+    ) -> torch.Tensor:
+        """clip(a_wave + (high - low) / 2 * tanh(mean), low, high), as FastSAC acts deterministically."""
+        low, high = bounds
+        mean, _, a_wave = self(obs_norm, obs_raw)
+        return torch.maximum(torch.minimum(a_wave + (high - low) / 2 * torch.tanh(mean), high), low)
+
+    def obs_layout(self) -> ObsLayout:
+        """The full actor observation as a layout (seed terms, then wave_phase), for export metadata."""
+        terms = list(self.layout.terms)
+        if self.scales and self.wave_phase_start == self.layout.dim:
+            terms.append(ObsTerm("wave_phase", 4 * len(self.scales)))
+        return ObsLayout(tuple(terms))
+
+    def config_dict(self) -> dict[str, Any]:
+        """Everything besides the weights needed to rebuild this actor around the same seed."""
+        return {"cfg": self.cfg.to_dict(), "obs_dim": self.obs_dim, "action_dim": self.action_dim,
+                "layout": self.layout.to_dict()}
+
+
+# ------------------------------------------------------------------------------------ deployable policy
+class GaitSpanPolicy(nn.Module):
+    """obs_raw (N, obs_dim) -> deterministic raw action: normaliser + actor + bounds in one graph."""
+
+    def __init__(
+        self, actor: GaitSpanActor, obs_mean: torch.Tensor | None, obs_std: torch.Tensor | None,
+        action_low: torch.Tensor, action_high: torch.Tensor, obs_eps: float = 1e-2, obs_clip: float = 10.0,
+    ) -> None:
+        super().__init__()
+        self.actor = actor
+        self.normalize_obs = obs_mean is not None
+        size = actor.obs_dim
+        self.register_buffer("obs_mean", torch.zeros(size) if obs_mean is None else torch.as_tensor(obs_mean).float())
+        self.register_buffer("obs_std", torch.ones(size) if obs_std is None else torch.as_tensor(obs_std).float())
+        self.register_buffer("action_low", torch.as_tensor(action_low).float().reshape(actor.action_dim))
+        self.register_buffer("action_high", torch.as_tensor(action_high).float().reshape(actor.action_dim))
+        self.obs_eps, self.obs_clip = obs_eps, obs_clip
+        self.eval()
+
+    @property
+    def obs_dim(self) -> int:
+        return self.actor.obs_dim
+
+    @property
+    def action_dim(self) -> int:
+        return self.actor.action_dim
+
+    @property
+    def metadata(self):
+        return self.actor.seed.metadata
+
+    def check_robot(self, joint_names, robot_name: str = "robot") -> None:
+        self.actor.seed.check_robot(joint_names, robot_name)  # the grown policy keeps the seed's joint order
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        """As EmpiricalNormalizer.forward: (x - mean) / (std + eps), clipped."""
+        if not self.normalize_obs:
+            return obs
+        return ((obs - self.obs_mean) / (self.obs_std + self.obs_eps)).clamp(-self.obs_clip, self.obs_clip)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if obs.shape[-1] != self.obs_dim:
+            raise ObservationSizeError(
+                f"GaitSpan policy expects observations of size {self.obs_dim}, got {obs.shape[-1]}"
+            )
+        obs = obs.float()
+        return self.actor.deterministic_action(self.normalize(obs), obs, (self.action_low, self.action_high))
+
+    def export_onnx(self, path: str | Path, **kwargs: Any) -> Path:
+        """One ONNX graph obs [N, obs_dim] -> action, with the seed's metadata and the full obs layout."""
+        metadata = {**self.metadata.to_dict(), "obs_layout": self.actor.obs_layout().to_dict(),
+                    "gaitspan_actor_config": self.actor.cfg.to_dict()}
+        return export_onnx(self, path, self.obs_dim, metadata, **kwargs)
+
+
+# --------------------------------------------------------------------------------------- checkpoint
+def gaitspan_payload(
+    actor: GaitSpanActor, obs_norm: Mapping[str, torch.Tensor] | nn.Module | None,
+    bounds: tuple[torch.Tensor, torch.Tensor], seed_file: str | Path | None = None,
+) -> dict[str, Any]:
+    """The checkpoint dict `load_gaitspan_policy` reads (torch.save it; load with weights_only=False).
+
+    Keys: format, kind='gaitspan', actor_config (GaitSpanActor.config_dict()), actor_state_dict (includes
+    the seed's buffers), obs_norm ({'mean', 'var', 'eps', 'clip'} or None), bounds ({'low', 'high'}), and the
+    seed's structure: 'seed_onnx' (the ONNX file's bytes) + 'seed_source', or 'seed_checkpoint' (the dict
+    `save_seed_checkpoint` writes). `seed_file` is the seed's file; needed for an ONNX seed, optional for a
+    project (MLP) seed, which is described from the module itself.
+    """
+    if isinstance(obs_norm, nn.Module):  # an EmpiricalNormalizer
+        obs_norm = {"mean": obs_norm.mean, "var": obs_norm.var, "eps": obs_norm.eps, "clip": obs_norm.clip}
+    payload: dict[str, Any] = {
+        "format": PAYLOAD_FORMAT,
+        "kind": "gaitspan",
+        "actor_config": actor.config_dict(),
+        "actor_state_dict": {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()},
+        "obs_norm": None if obs_norm is None else {k: (v.detach().cpu().clone() if torch.is_tensor(v) else v)
+                                                   for k, v in obs_norm.items()},
+        "bounds": {"low": torch.as_tensor(bounds[0]).detach().cpu().float(),
+                   "high": torch.as_tensor(bounds[1]).detach().cpu().float()},
+    }
+    seed = actor.seed
+    if seed_file is not None and Path(seed_file).suffix == ".onnx":
+        payload["seed_onnx"], payload["seed_source"] = Path(seed_file).read_bytes(), Path(seed_file).name
+    elif seed_file is not None:
+        payload["seed_checkpoint"] = torch.load(str(seed_file), map_location="cpu", weights_only=True)
+    elif isinstance(seed.actor, FrozenMLP):
+        spec = seed.actor.spec
+        payload["seed_checkpoint"] = {
+            "format": "gaitspan-seed-v1", "kind": "seed", "actor_state_dict": seed.actor.actor_state_dict(),
+            "metadata": {**seed.metadata.to_dict(), "mlp": asdict(spec)},
+            "obs_layout": seed.layout.to_dict() if seed.has_layout else actor.layout.to_dict(),
+        }
+    else:
+        raise ValueError("an ONNX seed cannot be described from the module: pass seed_file (the .onnx path)")
+    return payload
+
+
+def _seed_from_payload(payload: Mapping[str, Any], layout: ObsLayout) -> SeedPolicy:
+    """Rebuild the seed through SeedPolicy's own loaders (via a temporary file, so validation is shared)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        if payload.get("seed_onnx") is not None:
+            source = str(payload.get("seed_source", "seed.onnx"))
+            path = Path(tmp) / "seed.onnx"
+            path.write_bytes(payload["seed_onnx"])
+            seed = SeedPolicy.from_onnx(path, layout=layout)
+            seed.metadata = replace(seed.metadata, source=source)
+            return seed
+        if payload.get("seed_checkpoint") is not None:
+            path = Path(tmp) / "seed.pt"
+            torch.save(payload["seed_checkpoint"], path)
+            return SeedPolicy.from_checkpoint(path, layout=layout)
+    raise ValueError("GaitSpan checkpoint carries no seed ('seed_onnx' or 'seed_checkpoint')")
+
+
+def load_gaitspan_actor(payload: Mapping[str, Any]) -> GaitSpanActor:
+    config = payload["actor_config"]
+    layout = ObsLayout.from_dict(config["layout"])
+    actor = GaitSpanActor(
+        _seed_from_payload(payload, layout), layout, int(config["obs_dim"]), int(config["action_dim"]),
+        GaitSpanActorConfig.from_dict(config["cfg"]),
+    )
+    actor.load_state_dict(payload["actor_state_dict"])
+    return actor
+
+
+def load_gaitspan_policy(payload: Mapping[str, Any]) -> GaitSpanPolicy:
+    """The deployable policy from a `gaitspan_payload` dict."""
+    actor = load_gaitspan_actor(payload)
+    norm = payload.get("obs_norm")
+    mean = std = None
+    eps, clip = 1e-2, 10.0
+    if norm is not None:
+        mean = torch.as_tensor(norm["mean"]).float()
+        std = torch.as_tensor(norm["std"]).float() if "std" in norm else torch.as_tensor(norm["var"]).float().sqrt()
+        eps, clip = float(norm.get("eps", eps)), float(norm.get("clip", clip))
+    bounds = payload["bounds"]
+    low, high = (bounds["low"], bounds["high"]) if isinstance(bounds, Mapping) else bounds
+    return GaitSpanPolicy(actor, mean, std, torch.as_tensor(low), torch.as_tensor(high), eps, clip)

@@ -1,0 +1,178 @@
+"""GaitWave (paper Sec. 3.2): phase-scaled seed queries and the hierarchical coefficient memory.
+
+Rhythm transform. The paper writes (sin phi, cos phi) -> (sin rho_k phi, cos rho_k phi). Scaling the wrapped
+phase would jump at every wrap, so we scale the phase *rate*: one accumulator per scale,
+
+    phi_k = wrap(2 pi rho_k cycles + offset),   offset = (0, pi) for (left, right),
+
+with `cycles` the unwrapped gait cycles of `GaitClock`. The offset is added after scaling (rho (2 pi c + pi)
+would put both feet in phase at rho = 2), and both phases are pi while standing, as for the seed's own clock.
+At rho = 1 this is exactly `GaitClock.phase`.
+
+Coefficient memory. Resolutions L in (2, 4, 8) split the speed range [0, v_max] into L bins (14 units in
+all). Each unit is a small MLP m_j(s, v) -> R^K; all units run as one grouped matmul. Within a resolution,
+retrieval is a softmax over bins of -((u - c_j) L)^2 / tau, u = speed / v_max, c_j = (j + 0.5) / L: distances
+are measured in bin widths, so the same tau gives every resolution the same, continuous blend, ~one-hot at
+bin centres (neighbour weight e^(-1/tau) ~ 4e-6 at tau = 0.08) and 50/50 at bin edges; the paper's
+two-neighbour linear blend is the limit of this. Across resolutions omega = softmax(learned logits), uniform
+at start: alpha = sum_L omega_L alpha_L.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from gaitspan.envs.gait import PHASE_OFFSET
+from gaitspan.envs.math import wrap_to_pi
+
+DEFAULT_SCALES = (1.0, 1.25, 1.5, 2.0)
+DEFAULT_BETA = (1.0, 0.25, 0.10, 0.05)
+
+
+# ------------------------------------------------------------------------------------------- phase waves
+def scaled_phases(cycles: torch.Tensor, standing: torch.Tensor, scales: Sequence[float] | torch.Tensor) -> torch.Tensor:
+    """(N, K, 2) left/right phases in [-pi, pi) per scale: wrap(2 pi rho_k cycles + (0, pi)); pi while standing."""
+    rho = torch.as_tensor(scales, dtype=cycles.dtype, device=cycles.device)
+    offset = torch.tensor(PHASE_OFFSET, dtype=cycles.dtype, device=cycles.device)
+    # (2 pi rho) * cycles, in this order, so that rho = 1 reproduces GaitClock.phase bit for bit.
+    moving = wrap_to_pi((2 * math.pi * rho)[None, :, None] * cycles[:, None, None] + offset)
+    return torch.where(standing[:, None, None], torch.full_like(moving, math.pi), moving)
+
+
+def wave_phase_features(phases: torch.Tensor) -> torch.Tensor:
+    """(N, K, 2) phases -> (N, 4K) observation block: for each scale k, (sin L, sin R, cos L, cos R).
+
+    Per scale the order is the seed layout's own (sin_phase then cos_phase, each (left, right)).
+    """
+    return torch.cat([torch.sin(phases), torch.cos(phases)], dim=-1).flatten(-2)
+
+
+def split_wave_phase_features(features: torch.Tensor, num_scales: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(..., 4K) block -> sin (..., K, 2) and cos (..., K, 2)."""
+    per_scale = features.unflatten(-1, (num_scales, 4))
+    return per_scale[..., 0:2], per_scale[..., 2:4]
+
+
+def mirror_wave_phase_features(features: torch.Tensor) -> torch.Tensor:
+    """Left/right mirror image of the block (swap L and R of every sin and cos), for symmetry augmentation."""
+    per_pair = features.unflatten(-1, (features.shape[-1] // 2, 2))
+    return per_pair.flip(-1).flatten(-2)
+
+
+# ------------------------------------------------------------------------------------------ the memory
+@dataclass
+class MemoryConfig:
+    resolutions: tuple[int, ...] = (2, 4, 8)
+    speed_max: float = 2.2  # m/s: the commanded-speed interval [0, speed_max] the bins cover
+    temperature: float = 0.08  # tau, on distances in bin widths
+    retrieval: str = "soft"  # soft | hard (one-hot bin: the "hard command partitioning" ablation)
+    hidden_dims: tuple[int, ...] = (64,)
+    init: str = "beta"  # beta: alpha ~= beta at start | seed: alpha ~= (1, 0, ..., 0)
+    beta: tuple[float, ...] = DEFAULT_BETA
+    init_output_weight_scale: float = 1e-2  # last layer ~ U(+-scale / sqrt(fan_in)): alpha starts ~ constant
+
+    def __post_init__(self) -> None:
+        if self.retrieval not in ("soft", "hard"):
+            raise ValueError(f"unknown memory retrieval {self.retrieval!r} (soft or hard)")
+        if self.init not in ("beta", "seed"):
+            raise ValueError(f"unknown memory init {self.init!r} (beta or seed)")
+        if self.temperature < 5e-3:  # keeps exp(-0.25 / tau) (a bin edge) inside float32; hard is the limit
+            raise ValueError(f"memory temperature must be >= 5e-3 (use retrieval='hard'), got {self.temperature}")
+        if not self.resolutions or min(self.resolutions) < 1:
+            raise ValueError(f"memory resolutions must be positive bin counts, got {self.resolutions}")
+
+
+class CoefficientMemory(nn.Module):
+    """Multi-resolution bank of coefficient units; `forward(state, command) -> alpha (N, K)`.
+
+    `state` (N, F) are normalised state features, `command` (N, 3) the true (vx, vy, yaw rate) command; a unit
+    sees concat(state, command). Unit weights are stacked: layer i has weight (U, fan_in, fan_out).
+    """
+
+    def __init__(self, state_dim: int, num_scales: int, cfg: MemoryConfig | None = None) -> None:
+        super().__init__()
+        self.cfg = cfg = cfg or MemoryConfig()
+        self.state_dim, self.num_scales = state_dim, num_scales
+        self.resolutions = tuple(int(r) for r in cfg.resolutions)
+        self.num_units = sum(self.resolutions)
+        level = torch.cat([torch.full((r,), i) for i, r in enumerate(self.resolutions)])
+        bins = torch.cat([torch.arange(r) for r in self.resolutions])
+        size = torch.tensor(self.resolutions, dtype=torch.float32)[level]
+        self.register_buffer("unit_level", level, persistent=False)  # (U,) which resolution a unit belongs to
+        self.register_buffer("unit_bin", bins, persistent=False)  # (U,) bin index j within its resolution
+        self.register_buffer("unit_resolution", size, persistent=False)  # (U,) L of its resolution
+        self.register_buffer("unit_centre", (bins + 0.5) / size, persistent=False)  # (U,) c_j on u in [0, 1]
+        self.level_logits = nn.Parameter(torch.zeros(len(self.resolutions)))  # omega = softmax: uniform at start
+
+        dims = [state_dim + 3, *cfg.hidden_dims, num_scales]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in zip(dims[:-1], dims[1:]):
+            bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default, per unit
+            self.weights.append(nn.Parameter(torch.empty(self.num_units, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(self.num_units, fan_out).uniform_(-bound, bound)))
+        if len(cfg.beta) != num_scales:
+            raise ValueError(f"memory beta {cfg.beta} has {len(cfg.beta)} entries for {num_scales} wave scales")
+        start = torch.tensor(cfg.beta) if cfg.init == "beta" else F.one_hot(torch.tensor(0), num_scales).float()
+        with torch.no_grad():
+            self.weights[-1].uniform_(-1.0, 1.0).mul_(cfg.init_output_weight_scale / math.sqrt(dims[-2]))
+            self.biases[-1].copy_(start.expand(self.num_units, num_scales))
+
+    # ---------------------------------------------------------------------------------------- pieces
+    def unit_outputs(self, state: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        """(U, N, K): every unit on every row, as grouped matmuls (no loop over units)."""
+        x = torch.cat([state, command], dim=-1)
+        w0, b0 = self.weights[0], self.biases[0]
+        u, fan_in, fan_out = w0.shape
+        # The first layer shares its input across units: one (N, F) x (F, U * H) matmul.
+        h = (x @ w0.permute(1, 0, 2).reshape(fan_in, u * fan_out)).unflatten(-1, (u, fan_out)).transpose(0, 1)
+        h = h + b0[:, None, :]
+        for w, b in zip(self.weights[1:], self.biases[1:]):
+            h = torch.baddbmm(b[:, None, :], F.silu(h), w)
+        return h
+
+    def speed_fraction(self, command: torch.Tensor) -> torch.Tensor:
+        """(N,) u = clamp(||(vx, vy)|| / v_max, 0, 1)."""
+        return (torch.linalg.vector_norm(command[..., 0:2], dim=-1) / self.cfg.speed_max).clamp(0.0, 1.0)
+
+    def bin_weights(self, u: torch.Tensor) -> torch.Tensor:
+        """(N, U) retrieval weights within each resolution (each resolution's block sums to 1)."""
+        if self.cfg.retrieval == "hard":
+            index = (u[:, None] * self.unit_resolution).floor().clamp(max=self.unit_resolution - 1)
+            return (index == self.unit_bin).to(u.dtype)
+        logits = -((u[:, None] - self.unit_centre) * self.unit_resolution).square() / self.cfg.temperature
+        # Softmax per resolution block. No max subtraction needed: the nearest centre is at most half a bin
+        # away, so each block's largest logit is >= -0.25 / tau (see MemoryConfig) and its sum cannot underflow.
+        weights = logits.exp()
+        level = self.unit_level.expand_as(weights)
+        block_sum = weights.new_zeros(u.shape[0], len(self.resolutions)).scatter_add(1, level, weights)
+        return weights / block_sum.gather(1, level)
+
+    def level_weights(self) -> torch.Tensor:
+        """(len(resolutions),) omega."""
+        return torch.softmax(self.level_logits, dim=0)
+
+    def retrieval_weights(self, command: torch.Tensor) -> torch.Tensor:
+        """(N, U) total weight of each unit: omega_L(j) * within-resolution weight; rows sum to 1."""
+        return self.bin_weights(self.speed_fraction(command)) * self.level_weights()[self.unit_level]
+
+    # ---------------------------------------------------------------------------------------- outputs
+    def forward(self, state: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        """alpha (N, K) = sum_L omega_L sum_j w_Lj(speed) m_Lj(state, command)."""
+        weights = self.retrieval_weights(command)
+        return torch.einsum("nu,unk->nk", weights.to(state.dtype), self.unit_outputs(state, command))
+
+    def coefficients(self, state: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        return self(state, command)
+
+    def field(self, speeds: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+        """(S, K) alpha for forward commands (speed, 0, 0) at fixed state features (1 or S, F): the heatmap."""
+        command = torch.zeros(speeds.shape[0], 3, dtype=state.dtype, device=state.device)
+        command[:, 0] = speeds
+        return self(state.expand(speeds.shape[0], -1), command)
