@@ -263,9 +263,9 @@ def test_actor_asking_for_raw_obs_gets_them():
     class RawActor(GaussianActor):
         wants_raw_obs = True
 
-        def forward(self, obs):
-            seen.append(obs)
-            return super().forward(obs)
+        def forward(self, obs_norm, obs_raw):
+            seen.append(obs_raw)
+            return super().forward(obs_norm)
 
     agent = FastSAC(3, 4, 2, tiny_cfg(), actor=RawActor(3, 2, (8,)))
     agent.observe(torch.randn(100, 3) * 5 + 7, torch.randn(100, 4))  # non-trivial normaliser stats

@@ -93,7 +93,10 @@ def warp_graph(robot):
 @pytest.mark.parametrize("use_graph", [False, True], ids=["launches", "graph"])
 def test_rollout_matches_cpu_backend(robot, reference, warp_graph, use_graph):
     spec, model = robot
-    out = warp_graph if use_graph else _rollout(WarpBackend(model, N, device="cpu", use_graph=False), model, spec, _params(model, spec))
+    if use_graph:
+        out = warp_graph
+    else:
+        out = _rollout(WarpBackend(model, N, device="cpu", use_graph=False), model, spec, _params(model, spec))
     dz, dq = _errors(out, reference)
     assert dz < HEIGHT_TOL and dq < JOINT_TOL, (dz, dq)
     # the robot did move (the comparison is not between two frozen states)
@@ -111,7 +114,8 @@ def test_rollout_matches_cpu_backend(robot, reference, warp_graph, use_graph):
 
 def test_tolerance_rejects_wrong_gains_and_wrong_world(robot, reference):
     spec, model = robot
-    wrong_gains = _rollout(WarpBackend(model, N, device="cpu", use_graph=True), model, spec, _params(model, spec, kp_scale=0.9))
+    sim = WarpBackend(model, N, device="cpu", use_graph=True)
+    wrong_gains = _rollout(sim, model, spec, _params(model, spec, kp_scale=0.9))
     dz, dq = _errors(wrong_gains, reference)
     assert dz > 3 * HEIGHT_TOL and dq > 10 * JOINT_TOL, (dz, dq)
     wrong_world = _rollout(
@@ -173,3 +177,28 @@ def test_params_are_per_world_with_derived_constants(robot):
     kp = torch.tensor(np.asarray(spec.kp), dtype=torch.float32)
     assert torch.allclose(gain[0, :, 0], kp) and torch.allclose(gain[1, :, 0], 1.1 * kp)
     assert torch.allclose(bias[1, :, 1], -1.1 * kp)
+
+
+def test_failed_graph_capture_falls_back_to_launches(robot, monkeypatch):
+    _, model = robot
+    plain, fallback = WarpBackend(model, N, device="cpu"), WarpBackend(model, N, device="cpu", use_graph=True)
+
+    class BrokenCapture:
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def __enter__(self):
+            raise RuntimeError("no capture here")
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(wp, "ScopedCapture", BrokenCapture)
+    for sim in (plain, fallback):
+        sim.set_ctrl(torch.zeros(N, model.nu))
+    start = plain.qpos.clone()
+    plain.step(2)
+    with pytest.warns(UserWarning, match="graph capture"):
+        fallback.step(2)
+    assert fallback._graphs == {("step", 2): None}
+    assert torch.equal(fallback.qpos, plain.qpos) and not torch.equal(plain.qpos, start)

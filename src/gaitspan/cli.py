@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shlex
 import sys
 from dataclasses import dataclass
@@ -59,16 +60,20 @@ class Eval:
 
     def run(self) -> int:
         from gaitspan.eval.sweep import SweepConfig, format_table, run_sweep, sweep_env, write_metrics
-        from gaitspan.policies.loading import load_policy, parse_policy_args
+        from gaitspan.policies.loading import load_policy, parse_policy_args, policy_wave_scales
 
         cfg = SweepConfig(
             robot=self.robot, speeds=self.speeds, envs_per_speed=self.envs, seconds=self.seconds,
             warmup_s=self.warmup, randomization=self.randomization, terrain=self.terrain, nthread=self.threads,
             seed=self.seed,
         )
-        env = sweep_env(cfg)
+        envs: dict[tuple, object] = {}  # one env per observation variant (GaitSpan policies add a phase block)
         results = {}
         for name, path in parse_policy_args(self.policy):
+            wave_scales = policy_wave_scales(path)
+            if wave_scales not in envs:
+                envs[wave_scales] = sweep_env(dataclasses.replace(cfg, extra_env={"wave_scales": wave_scales}))
+            env = envs[wave_scales]
             policy = load_policy(path, env)
             print(f"evaluating {name} ({path}) on {self.robot}: speeds {list(self.speeds)}, {self.envs} envs each")
             results[name] = run_sweep(policy, cfg, env=env)["metrics"]
@@ -85,11 +90,18 @@ def _train_seed():
     return TrainSeed
 
 
+def _grow():
+    from gaitspan.train.grow import Grow
+
+    return Grow
+
+
 SUBCOMMANDS = {
     "assets": Assets,
     "robots": Robots,
     "eval": Eval,
     "train-seed": _train_seed(),
+    "grow": _grow(),
 }
 
 

@@ -103,6 +103,7 @@ class Report:
     threads: int = 0
     seed: int = 0
     keep_pdf: bool = False  # also keep each figure's PDF next to its PNG
+    progress: bool = True  # progress bars
     out: Path = Path("out/report")
 
     def run(self) -> int:
@@ -121,7 +122,8 @@ class Report:
             terrains=self.terrains, terrain_speeds=self.terrain_speeds, sim2sim=self.sim2sim, nthread=self.threads,
             seed=self.seed,
         )
-        page = write_report(parse_policy_args(self.policy), cfg, self.out, _command_line(), keep_pdf=self.keep_pdf)
+        page = write_report(parse_policy_args(self.policy), cfg, self.out, _command_line(), keep_pdf=self.keep_pdf,
+                            progress=self.progress)
         print(f"wrote {page}")
         return 0
 

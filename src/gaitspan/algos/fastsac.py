@@ -167,9 +167,9 @@ class FastSAC:
             return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def _sample(self, obs_normalised: torch.Tensor, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    def _sample(self, actor_input, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Squashed-Gaussian action in raw units and its log-probability (B,)."""
-        out = self.actor(obs_normalised)
+        out = self.actor(*actor_input) if isinstance(actor_input, tuple) else self.actor(actor_input)
         mean = out[0].float()
         log_std = out[1].float().clamp(self.cfg.log_std_min, self.cfg.log_std_max)
         noise = torch.zeros_like(mean) if deterministic else torch.randn_like(mean)
@@ -202,12 +202,13 @@ class FastSAC:
             self.obs_normalizer.update(obs)
             self.priv_obs_normalizer.update(priv_obs)
 
-    def _actor_input(self, obs: torch.Tensor) -> torch.Tensor:
-        """Normalised obs, or raw obs for an actor with `wants_raw_obs = True` (e.g. one holding a frozen seed
-        policy; it can still use `agent.obs_normalizer` for its learned parts)."""
-        if getattr(self.actor, "wants_raw_obs", False) or not self.cfg.obs_normalization:
-            return obs
-        return self.obs_normalizer(obs)
+    def _actor_input(self, obs: torch.Tensor):
+        """Normalised obs; ``(normalised, raw)`` for an actor with `wants_raw_obs = True` (one holding a frozen
+        seed policy, which must see the observation it was trained on, while its learned parts see normalised)."""
+        normalised = self.obs_normalizer(obs) if self.cfg.obs_normalization else obs
+        if getattr(self.actor, "wants_raw_obs", False):
+            return normalised, obs
+        return normalised
 
     def _normalize_priv_obs(self, priv_obs: torch.Tensor) -> torch.Tensor:
         return self.priv_obs_normalizer(priv_obs) if self.cfg.obs_normalization else priv_obs
@@ -236,7 +237,10 @@ class FastSAC:
     def _actor_loss(self, obs, priv_obs, alpha):
         actions, log_prob = self._sample(obs)
         q = self.critic.expected_q(self.critic(priv_obs, actions)).mean(0)  # mean of the critics
-        return (alpha * log_prob - q).mean(), -log_prob.detach().mean()
+        loss = (alpha * log_prob - q).mean()
+        if hasattr(self.actor, "auxiliary_loss"):  # e.g. GaitSpan's coefficient anchor on its memory
+            loss = loss + self.actor.auxiliary_loss(*(obs if isinstance(obs, tuple) else (obs,)))
+        return loss, -log_prob.detach().mean()
 
     def _step(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor, params) -> None:
         optimizer.zero_grad(set_to_none=True)

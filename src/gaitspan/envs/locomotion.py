@@ -8,7 +8,7 @@ import mujoco
 import torch
 
 from gaitspan.envs.commands import CommandConfig, sample_commands
-from gaitspan.envs.gait import GaitClock
+from gaitspan.envs.gait import GaitClock, mirror_wave_phase_features, scaled_phases, wave_phase_features
 from gaitspan.envs.math import quat_rotate_inverse
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.envs.randomization import (
@@ -33,14 +33,22 @@ class EnvConfig:
     substeps: int = 4  # physics steps per control step (200 Hz)
     gait_period: float = 1.0  # s
     gait_period_range: tuple[float, float] | None = None  # sampled per command resample when set
+    # GaitWave phase scales: when set, the actor observation gets a wave_phase block (sin/cos of one phase
+    # accumulator per scale and foot) after the seed-layout terms, for the composed GaitSpan actor.
+    wave_scales: tuple[float, ...] = ()
     commands: CommandConfig = field(default_factory=CommandConfig)
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     rewards: TaskRewardConfig = field(default_factory=TaskRewardConfig.walking)
     min_base_height_frac: float = 0.5  # terminate when the root falls below this share of h*
     max_tilt_cos: float = 0.5  # terminate when projected gravity z rises above -this (tilt > 60 deg)
-    # Clip the per-step total at zero (legged_gym's only_positive_rewards): with exploration noise the penalties
-    # outweigh the task terms early on, and a negative per-step total teaches the policy to fall on purpose.
-    only_positive_rewards: bool = True
+    # Clip the per-step total at zero (legged_gym's only_positive_rewards). Off: measured with FastSAC on
+    # g1_23dof, clipping zeroed every early reward (exploration penalties outweigh the task terms), the critic
+    # went flat and the actor only maximised entropy; unclipped, the penalties teach smooth actions first.
+    only_positive_rewards: bool = False
+    # Cap on the joint-limit-aware action bounds, in raw action units (x action_scale = rad). Holosoma bounds each
+    # joint by max |limit - default| / scale (up to ~13 units, 3 rad, for a G1 hip); on a CPU budget that lets
+    # early exploration jump between extremes (action-rate penalty ~600 per step measured), so we cap it.
+    action_bound_cap: float = 4.0
     seed: int = 0
 
 
@@ -66,7 +74,7 @@ class LocomotionEnv:
         self._index_model()
         dev, f = self.device, torch.float32
         self.layout = ObsLayout.for_seed(d, self.spec.ang_vel_obs_scale, self.spec.dof_vel_obs_scale)
-        self.num_obs = self.layout.dim
+        self.num_obs = self.layout.dim + 4 * len(cfg.wave_scales)
         self.num_privileged_obs = self.num_obs + 3 + 1 + 2 + 2
         self.default_pose = torch.tensor(self.spec.default_pose, dtype=torch.float64)
         self.pose_weights = torch.tensor(self.spec.pose_weights, dtype=f)
@@ -109,7 +117,7 @@ class LocomotionEnv:
         limited = torch.tensor(m.jnt_limited[[j.id for j in joints]]).bool()
         dflt = torch.tensor(s.default_pose, dtype=torch.float64)
         reach = torch.maximum((rng[:, 1] - dflt).abs(), (rng[:, 0] - dflt).abs()) / s.action_scale
-        reach = torch.where(limited, reach, torch.full_like(reach, 100.0)).clamp(max=100.0).float()
+        reach = torch.where(limited, reach, torch.full_like(reach, 100.0)).clamp(max=self.cfg.action_bound_cap).float()
         self.action_bounds = (-reach, reach)
         self.foot_rest_height = self._foot_rest_height()
 
@@ -155,6 +163,9 @@ class LocomotionEnv:
             dof_pos_rel=k["dof_pos"] - self.default_pose.float(), dof_vel=k["dof_vel"],
             projected_gravity=k["projected_gravity"],
         )
+        if self.cfg.wave_scales:
+            phases = scaled_phases(self.gait.cycles, self.gait.standing, self.cfg.wave_scales)
+            obs = torch.cat([obs, wave_phase_features(phases)], dim=1)
         priv = torch.cat([
             obs, k["base_lin_vel"], k["root_pos"][:, 2:3], self.foot_contact.float(),
             self.rand.friction[:, None].float(), self.rand.torso_mass_add[:, None].float(),
@@ -318,7 +329,11 @@ class LocomotionEnv:
 
     # ---------------------------------------------------------------- symmetry
     def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.layout.mirror(obs, self.mirror_perm, self.mirror_sign)
+        d = self.layout.dim
+        seed_part = self.layout.mirror(obs[:, :d], self.mirror_perm, self.mirror_sign)
+        if not self.cfg.wave_scales:
+            return seed_part
+        return torch.cat([seed_part, mirror_wave_phase_features(obs[:, d:])], dim=1)
 
     def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
         n = self.num_obs

@@ -120,20 +120,21 @@ def run_ramp(
 
 
 def ramp_band_metrics(result: RampResult, band: float = 0.5) -> dict[float, dict[str, float]]:
-    """Metrics over the steps whose command lies in each ``band``-wide speed interval (keyed by its centre).
-
-    Falls are sticky, so an env that fell earlier in the ramp contributes nothing to later bands.
+    """Metrics over the steps whose command lies in each ``band``-wide speed interval [lo, lo + band), keyed by
+    its centre; the top interval also holds the ramp's end. Falls are sticky, so an env that fell earlier in
+    the ramp contributes nothing to later bands.
     """
     r, speed = result.rollout, result.speed
+    origin = math.floor(speed.min() / band + 1e-9) * band
+    n_bands = max(1, math.ceil((speed.max() - origin) / band - 1e-9))
+    which = np.clip(np.floor((speed - origin) / band + 1e-9).astype(int), 0, n_bands - 1)
     out: dict[float, dict[str, float]] = {}
-    lo = math.floor(speed.min() / band) * band
-    while lo < speed.max() - 1e-9:
-        idx = np.nonzero((speed >= lo) & (speed < lo + band + 1e-9))[0]
+    for k in range(n_bands):
+        idx = np.nonzero(which == k)[0]
         if idx.size > 1:
             part = Rollout(
                 cmd=r.cmd[idx], base_lin_vel=r.base_lin_vel[idx], contact=r.contact[idx], torque=r.torque[idx],
                 dof_vel=r.dof_vel[idx], fallen=r.fallen[idx], mass=r.mass, dt=r.dt,
             )
-            out[round(lo + band / 2, 6)] = summarize(part, warmup_s=0.0)
-        lo += band
+            out[round(origin + (k + 0.5) * band, 6)] = summarize(part, warmup_s=0.0)
     return out

@@ -195,6 +195,14 @@ def per_speed_table(per_key: Mapping[str, Mapping[float, Mapping]], first: str, 
     return _table(head, rows)
 
 
+def ramp_band_table(bands: Mapping[float, Mapping[str, float]], band: float = 0.5) -> str:
+    cols = (("mean_forward_velocity", "v_fwd"), ("tracking_error", "track_err"), ("flight_fraction", "flight_frac"),
+            ("mean_power", "power_W"), ("fall_rate", "falls"))
+    rows = [([f"{c - band / 2:g} &ndash; {c + band / 2:g}", *(_num(m.get(k)) for k, _ in cols)],
+             "oodrow" if c - band / 2 >= IN_DISTRIBUTION_MAX else "") for c, m in bands.items()]
+    return _table(["command [m/s]", *(label for _, label in cols)], rows)
+
+
 def _img(path: Path) -> str:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
@@ -204,7 +212,8 @@ h1{font-size:22px}h2{font-size:18px;border-bottom:1px solid #ccc;padding-bottom:
 table{border-collapse:collapse;font-size:13px;margin:8px 0}th,td{border:1px solid #ddd;padding:3px 7px;text-align:right}
 th{background:#f2f2f2}td:first-child{text-align:left}tr.oodrow{background:#eee}tr.bad td:first-child{color:#b00}
 .ood{background:#777;color:#fff;border-radius:3px;padding:0 4px;font-size:11px}
-pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:12px}.figs{display:flex;flex-wrap:wrap;gap:12px}
+pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:12px}pre.cmd{white-space:pre-wrap;word-break:break-all}
+.figs{display:flex;flex-wrap:wrap;gap:12px}.small figure{width:360px}
 figure{margin:0;max-width:100%}figure img{max-width:100%;border:1px solid #eee}figcaption{font-size:12px;color:#555}"""
 
 
@@ -214,20 +223,20 @@ def render_html(results: dict, cfg: ReportConfig, sections: dict, command: str, 
              f"{IN_DISTRIBUTION_MAX:g} m/s are outside GaitSpan's training range (<span class='ood'>OOD</span>). "
              f"{cfg.envs_per_speed} envs per speed, {cfg.seconds:g} s each, metrics after {cfg.warmup_s:g} s, "
              f"domain randomization {'on' if cfg.randomization else 'off'}.</p>",
-             "<h2>Command</h2>", f"<pre>{html.escape(command)}</pre>",
+             "<h2>Command</h2>", f"<pre class='cmd'>{html.escape(command)}</pre>",
              "<h2>Policies</h2>",
              _table(["name", "file"], [([html.escape(n), html.escape(r["path"])], "") for n, r in results.items()]),
              "<h2>Metrics per commanded speed</h2>", metrics_table(results)]
     for title, figs in sections.items():
-        parts.append(f"<h2>{html.escape(title)}</h2><div class='figs'>")
+        small = " small" if title == "Metrics vs commanded speed" else ""
+        parts.append(f"<h2>{html.escape(title)}</h2><div class='figs{small}'>")
         parts += [f"<figure><img alt='{html.escape(c)}' src='{_img(p)}'><figcaption>{html.escape(c)}</figcaption></figure>"
                   for c, p in figs]
         parts.append("</div>")
         if title == "Speed ramp":
             for name, r in results.items():
-                parts.append(f"<p>{html.escape(name)}: metrics per 0.5 m/s band of the ramp command</p>")
-                parts.append(per_speed_table({"ramp": r["ramp_bands"]}, "", (("tracking_error", "err"),
-                                             ("flight_fraction", "flight"), ("mean_power", "W"))))
+                parts += [f"<p>{html.escape(name)}: metrics per 0.5 m/s band of the ramp command</p>",
+                          ramp_band_table(r["ramp_bands"])]
     if any("terrain" in r for r in results.values()):
         parts.append("<h2>Terrain robustness (not seen in training)</h2><p>Fall rate and tracking error [m/s] per "
                      "terrain and commanded speed; rows with falls in red.</p>")

@@ -84,6 +84,8 @@ class GaitSpanActorConfig:
 class GaitSpanActor(nn.Module):
     """forward(obs_norm, obs_raw) -> (mean, log_std, base_action): FastSAC's composed-actor contract."""
 
+    wants_raw_obs = True  # FastSAC passes (normalised, raw): the frozen seed must see raw observations
+
     def __init__(
         self, seed: SeedPolicy, layout: ObsLayout | None, obs_dim: int, action_dim: int,
         cfg: GaitSpanActorConfig | None = None,
@@ -165,18 +167,30 @@ class GaitSpanActor(nn.Module):
     # ------------------------------------------------------------------------------------------- outputs
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor]:
         """a_seed (K, N, A), alpha (N, K), a_wave (N, A), mean and log_std (N, A) of the residual head."""
-        if obs_raw.shape[-1] != self.obs_dim or obs_norm.shape[-1] != self.obs_dim:
+        cached_width = self.obs_dim + self.num_waves * self.action_dim
+        if obs_raw.shape[-1] == cached_width and obs_norm.shape[-1] == cached_width:
+            # Training: the waves were computed once per env step and ride along in the observation (see
+            # train.grow.SeedWaveEnv), so updates on replayed batches never run the seed again.
+            n = obs_raw.shape[:-1]
+            a_seed = obs_raw[..., self.obs_dim:].reshape(*n, self.num_waves, self.action_dim).movedim(-2, 0)
+            obs_raw, obs_norm = obs_raw[..., : self.obs_dim], obs_norm[..., : self.obs_dim]
+        elif obs_raw.shape[-1] == self.obs_dim and obs_norm.shape[-1] == self.obs_dim:
+            a_seed = self.seed_waves(obs_raw)
+        else:
             raise ObservationSizeError(
-                f"GaitSpan actor expects observations of width {self.obs_dim}, got {obs_norm.shape[-1]} "
-                f"(normalised) and {obs_raw.shape[-1]} (raw)"
+                f"GaitSpan actor expects observations of width {self.obs_dim} (or {cached_width} with cached "
+                f"seed waves), got {obs_norm.shape[-1]} (normalised) and {obs_raw.shape[-1]} (raw)"
             )
-        a_seed = self.seed_waves(obs_raw)
         if self.memory is None:
             alpha = torch.ones(obs_raw.shape[0], 1, dtype=a_seed.dtype, device=a_seed.device)
             a_wave = a_seed[0]
         else:
             alpha = self.memory(self.memory_state(obs_norm), self.command(obs_raw))
-            a_wave = torch.einsum("nk,kna->na", alpha.to(a_seed.dtype), a_seed)
+            # Normalised blend: beta = (1, .25, .1, .05) read as relative weights. Unnormalised, beta scales
+            # the seed's action by 1.4 and the G1 falls at once (measured: fall rate 1.0 at 0.5-2.0 m/s, vs 0
+            # for the normalised blend). The clamp only guards a degenerate memory output.
+            weights = alpha / alpha.sum(-1, keepdim=True).clamp(min=0.1)
+            a_wave = torch.einsum("nk,kna->na", weights.to(a_seed.dtype), a_seed)
         residual_in = torch.cat([obs_norm, (a_seed[0] * self.cfg.seed_action_input_scale).to(obs_norm.dtype)], -1)
         mean, log_std = self.residual(residual_in)
         return {"a_seed": a_seed, "alpha": alpha, "a_wave": a_wave, "mean": mean, "log_std": log_std}

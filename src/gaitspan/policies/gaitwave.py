@@ -28,44 +28,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from gaitspan.envs.gait import PHASE_OFFSET
-from gaitspan.envs.math import wrap_to_pi
+from gaitspan.envs.gait import (  # the env owns the phase accumulators; re-exported for the actor's users
+    mirror_wave_phase_features, scaled_phases, split_wave_phase_features, wave_phase_features,
+)
 
 DEFAULT_SCALES = (1.0, 1.25, 1.5, 2.0)
 DEFAULT_BETA = (1.0, 0.25, 0.10, 0.05)
 
 
 # ------------------------------------------------------------------------------------------- phase waves
-def scaled_phases(cycles: torch.Tensor, standing: torch.Tensor, scales: Sequence[float] | torch.Tensor) -> torch.Tensor:
-    """(N, K, 2) left/right phases in [-pi, pi) per scale: wrap(2 pi rho_k cycles + (0, pi)); pi while standing."""
-    rho = torch.as_tensor(scales, dtype=cycles.dtype, device=cycles.device)
-    offset = torch.tensor(PHASE_OFFSET, dtype=cycles.dtype, device=cycles.device)
-    # (2 pi rho) * cycles, in this order, so that rho = 1 reproduces GaitClock.phase bit for bit.
-    moving = wrap_to_pi((2 * math.pi * rho)[None, :, None] * cycles[:, None, None] + offset)
-    return torch.where(standing[:, None, None], torch.full_like(moving, math.pi), moving)
-
-
-def wave_phase_features(phases: torch.Tensor) -> torch.Tensor:
-    """(N, K, 2) phases -> (N, 4K) observation block: for each scale k, (sin L, sin R, cos L, cos R).
-
-    Per scale the order is the seed layout's own (sin_phase then cos_phase, each (left, right)).
-    """
-    return torch.cat([torch.sin(phases), torch.cos(phases)], dim=-1).flatten(-2)
-
-
-def split_wave_phase_features(features: torch.Tensor, num_scales: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """(..., 4K) block -> sin (..., K, 2) and cos (..., K, 2)."""
-    per_scale = features.unflatten(-1, (num_scales, 4))
-    return per_scale[..., 0:2], per_scale[..., 2:4]
-
-
-def mirror_wave_phase_features(features: torch.Tensor) -> torch.Tensor:
-    """Left/right mirror image of the block (swap L and R of every sin and cos), for symmetry augmentation."""
-    per_pair = features.unflatten(-1, (features.shape[-1] // 2, 2))
-    return per_pair.flip(-1).flatten(-2)
-
-
-# ------------------------------------------------------------------------------------------ the memory
 @dataclass
 class MemoryConfig:
     resolutions: tuple[int, ...] = (2, 4, 8)

@@ -32,6 +32,25 @@ def parse_policy_args(args: tuple[str, ...] | list[str]) -> list[tuple[str, Path
     return out
 
 
+def policy_wave_scales(path: str | Path) -> tuple[float, ...]:
+    """The GaitWave phase scales a policy's observation carries (empty for seeds): the env must match."""
+    path = Path(path)
+    if path.suffix not in (".pt", ".pth"):
+        return ()
+    payload = _read_checkpoint(path)
+    return tuple(float(x) for x in payload.get("env", {}).get("wave_scales", ())) if payload.get("kind") == "gaitspan" else ()
+
+
+def _read_checkpoint(path: Path) -> dict:
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # corrupt or truncated file
+        raise PolicyLoadError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from None
+    if not isinstance(payload, dict):
+        raise PolicyLoadError(f"{path}: not a GaitSpan checkpoint")
+    return payload
+
+
 def load_policy(path: str | Path, env) -> Callable[[torch.Tensor], torch.Tensor]:
     """A deterministic ``obs -> raw action`` callable for ``env``, checked against its robot and observation."""
     path = Path(path)
@@ -52,12 +71,7 @@ def load_policy(path: str | Path, env) -> Callable[[torch.Tensor], torch.Tensor]
 
 
 def _load_checkpoint(path: Path):
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # corrupt or truncated file
-        raise PolicyLoadError(f"{path}: not a readable checkpoint ({type(err).__name__}: {err})") from None
-    if not isinstance(payload, dict):
-        raise PolicyLoadError(f"{path}: not a GaitSpan checkpoint")
+    payload = _read_checkpoint(path)
     kind = payload.get("kind", "seed")
     if kind == "seed" or "actor_state_dict" in payload and kind != "gaitspan":
         return SeedPolicy.from_checkpoint(path)

@@ -16,6 +16,7 @@ Per world (model arrays given a leading ``nworld`` dimension through ``put_model
 
 from __future__ import annotations
 
+import warnings
 from contextlib import contextmanager
 
 import mujoco
@@ -37,13 +38,17 @@ _WARN = mjw.OverflowType.ALL & ~(mjw.OverflowType.ITERATIONS | mjw.OverflowType.
 
 
 @wp.kernel
-def _gather_columns(src: wp.array2d(dtype=wp.float32), cols: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.float32)):
+def _gather_columns(
+    src: wp.array2d(dtype=wp.float32), cols: wp.array(dtype=wp.int32), out: wp.array2d(dtype=wp.float32)
+):
     world, i = wp.tid()
     out[world, i] = src[world, cols[i]]
 
 
 @wp.kernel
-def _scatter_columns(saved: wp.array2d(dtype=wp.float32), cols: wp.array(dtype=wp.int32), dst: wp.array2d(dtype=wp.float32)):
+def _scatter_columns(
+    saved: wp.array2d(dtype=wp.float32), cols: wp.array(dtype=wp.int32), dst: wp.array2d(dtype=wp.float32)
+):
     world, i = wp.tid()
     dst[world, cols[i]] = saved[world, i]
 
@@ -90,7 +95,7 @@ class WarpBackend:
         self.use_graph = self.wp_device.is_cuda if use_graph is None else use_graph
         default_con, default_jmax = default_contact_capacity(model)
         self.nconmax, self.njmax = nconmax or default_con, njmax or default_jmax
-        self._graphs: dict[tuple, wp.Graph] = {}
+        self._graphs: dict[tuple, wp.Graph | None] = {}  # None: capture failed
         self._torch_streams: dict[int, wp.Stream] = {}
         with self._scope():
             self.m = mjw.put_model(model, batch_sizes={f: n for f in PER_WORLD_FIELDS if _has_rows(model, f)})
@@ -171,12 +176,19 @@ class WarpBackend:
             if not self.use_graph:
                 work()
                 return
-            graph = self._graphs.get(key)
+            if key not in self._graphs:
+                try:  # nothing runs while capturing, so a failed capture leaves the state as it was
+                    with wp.ScopedCapture(device=self.wp_device) as cap:  # CUDA: on the device's (Warp's) stream
+                        work()
+                    self._graphs[key] = cap.graph
+                except Exception as exc:  # noqa: BLE001 - fall back to plain launches for this sequence
+                    warnings.warn(f"WarpBackend: graph capture of {key} failed ({exc}); using plain launches")
+                    self._graphs[key] = None
+            graph = self._graphs[key]
             if graph is None:
-                with wp.ScopedCapture(device=self.wp_device) as cap:  # on CUDA: on the device's (Warp's) stream
-                    work()
-                graph = self._graphs[key] = cap.graph
-            wp.capture_launch(graph)
+                work()
+            else:
+                wp.capture_launch(graph)
 
     def set_state(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         ids = env_ids.to(self.device)

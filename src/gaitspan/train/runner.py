@@ -49,7 +49,12 @@ class RunResult:
 class Runner:
     """`Runner(env, agent_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`."""
 
-    def __init__(self, env, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None) -> None:
+    def __init__(
+        self, env, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None
+    ) -> None:
+        """``hook`` (optional) extends the loop without touching it: ``on_step(obs, actions, next_obs, reward,
+        done, info) -> (reward, scalars)`` may reshape rewards from policy outputs (GaitSpan's self-anchored
+        terms); ``on_log(writer, step)`` writes extra TensorBoard data; ``state_dict``/``load_state_dict``."""
         if run_cfg.steps is None and run_cfg.seconds is None:
             raise ValueError("RunConfig needs a budget: steps and/or seconds")
         self.env, self.agent_cfg, self.run_cfg = env, agent_cfg, run_cfg
@@ -59,11 +64,14 @@ class Runner:
         seed_everything(run_cfg.seed)  # before building networks, so initial weights follow the seed
         self.agent = FastSAC.from_env(env, agent_cfg, actor)
         self.replay = self.agent.make_replay_buffer(env.num_envs)
+        self.hook = hook
+        if hook is not None and hasattr(hook, "bind"):
+            hook.bind(self.agent)
         self.global_step = 0
         self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
         self._call_start: float | None = None  # start of the running learn() call
         # Seconds spent per phase; "loop" is the wall-clock of the whole loop (the shares' denominator).
-        self.timers: dict[str, float] = {"env": 0.0, "act": 0.0, "update": 0.0, "other": 0.0, "loop": 0.0}
+        self.timers: dict[str, float] = {"env": 0.0, "act": 0.0, "update": 0.0, "hook": 0.0, "other": 0.0, "loop": 0.0}
         self.num_updates = 0  # critic gradient steps in this process
         self.last_log: dict[str, float] = {}
         self.resumed_from: Path | None = None
@@ -89,6 +97,8 @@ class Runner:
         }
         if hasattr(self.env, "state_dict"):
             state["env"] = self.env.state_dict()
+        if self.hook is not None and hasattr(self.hook, "state_dict"):
+            state["hook"] = self.hook.state_dict()
         return state
 
     def save(self, path: Path | None = None) -> Path:
@@ -104,6 +114,8 @@ class Runner:
         self.wall_seconds = float(state.get("wall_seconds", 0.0))
         if "env" in state and hasattr(self.env, "load_state_dict"):
             self.env.load_state_dict(state["env"])
+        if "hook" in state and self.hook is not None and hasattr(self.hook, "load_state_dict"):
+            self.hook.load_state_dict(state["hook"])
         set_rng_state(state["rng"])
         self.resumed_from = self.checkpoint_path
         print(f"[runner] resumed from {self.checkpoint_path} at global step {self.global_step}")
@@ -191,6 +203,10 @@ class Runner:
                     actions = agent.explore(obs)
                 with self._timed("env"):
                     next_obs, next_priv, reward, done, info = env.step(actions)
+                if self.hook is not None:
+                    with self._timed("hook"):
+                        reward, hook_scalars = self.hook.on_step(obs, actions, next_obs, reward, done, info)
+                    stats.add_metrics(hook_scalars)
                 with self._timed("other"):
                     done = done.bool()
                     time_outs = info.get("time_outs")
@@ -253,10 +269,12 @@ class Runner:
         values["perf/env_steps_per_s"] = steps * self.env.num_envs / wall
         values["perf/updates_per_s"] = updates / wall
         loop = max(self.timers["loop"] - timers_before["loop"], 1e-9)
-        for name in ("env", "act", "update", "other"):
+        for name in ("env", "act", "update", "hook", "other"):
             values[f"perf/share_{name}"] = (self.timers[name] - timers_before[name]) / loop
         for key, value in values.items():
             writer.add_scalar(key, value, self.global_step)
+        if self.hook is not None and hasattr(self.hook, "on_log"):
+            self.hook.on_log(writer, self.global_step)
         self.last_log = values
         if "rollout/episode_return" in values:
             bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
@@ -290,7 +308,7 @@ class _IntervalStats:
         self.return_sum, self.length_sum, self.count = zero.clone(), zero.clone(), zero.clone()
         self.episode_info: dict[str, list] = defaultdict(list)
         self.metric_sum: dict[str, torch.Tensor] = {}
-        self.metric_count = 0
+        self.metric_count: dict[str, int] = defaultdict(int)
 
     def add_episodes(self, ep_return, ep_length, done, episode_info) -> None:
         self.return_sum += (ep_return * done).sum()
@@ -302,7 +320,7 @@ class _IntervalStats:
     def add_metrics(self, metrics: dict[str, torch.Tensor]) -> None:
         for key, value in metrics.items():
             self.metric_sum[key] = self.metric_sum.get(key, 0.0) + value
-        self.metric_count += 1
+            self.metric_count[key] += 1
 
     def pop_means(self) -> dict[str, float]:
         values: dict[str, float] = {}
@@ -313,6 +331,6 @@ class _IntervalStats:
         for key, items in self.episode_info.items():
             values[f"episode/{key}"] = sum(float(v) for v in items) / len(items)
         for key, total in self.metric_sum.items():
-            values[f"train/{key}"] = float(total) / self.metric_count
+            values[f"train/{key}"] = float(total) / self.metric_count[key]
         self._reset()
         return values
