@@ -89,8 +89,8 @@ def test_command_sampling_bias_and_standing():
     assert bias_exponent(cfg, 0.95) == pytest.approx(2.6) and bias_exponent(cfg, 1.0) == pytest.approx(2.6)
     assert bias_exponent(cfg, 0.475) == pytest.approx(1.8)
     g = torch.Generator().manual_seed(0)
-    early = sample_commands(cfg, 20000, 0.0, g, "cpu")
-    late = sample_commands(cfg, 20000, 1.0, g, "cpu")
+    early = sample_commands(cfg, 20000, 0.0, g)
+    late = sample_commands(cfg, 20000, 1.0, g)
     assert (early[:, 0] == 0).float().mean() == pytest.approx(0.2, abs=0.02)
     moving_early, moving_late = early[early[:, 0] > 0, 0], late[late[:, 0] > 0, 0]
     assert moving_early.mean() == pytest.approx(1.1, abs=0.03)  # uniform on [0, 2.2]

@@ -208,6 +208,14 @@ def _check_renders_in_chromium(page, tmp_path):
     assert image.std() > 20  # text, tables and plots, not a blank page
 
 
+def test_cli_defaults_match_the_library():
+    import gaitspan.cli_eval as cli_eval
+    from gaitspan.eval import sim2sim, terrain
+
+    assert cli_eval.DEFAULT_TERRAINS == terrain.DEFAULT_TERRAINS
+    assert cli_eval.DEFAULT_VARIANTS == sim2sim.DEFAULT_VARIANTS
+
+
 def test_report_cli_rejects_bad_terrain_in_one_line(capsys):
     assert main(["report", "--policy", str(find_asset(SEED)), "--terrains", "lava:3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

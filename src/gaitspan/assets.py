@@ -33,6 +33,7 @@ from gaitspan.errors import GaitSpanError
 
 ENV_ROOT = "GAITSPAN_ASSETS"
 ENV_URL = "GAITSPAN_ASSETS_URL"
+ENV_AUTO_DOWNLOAD = "GAITSPAN_AUTO_DOWNLOAD"  # "0": never download on first use (explicit setting wins)
 FIX_COMMAND = "gaitspan assets download"
 _CHUNK = 1 << 20
 
@@ -132,7 +133,25 @@ def find_asset(relpath: str | os.PathLike) -> Path:
         # Report the gap of the folder that came closest (has the file itself) before any other.
         if first_gap is None or (first_gap == rel and gap != rel):
             first_gap = gap
+    if os.environ.get(ENV_AUTO_DOWNLOAD, "1") != "0" and ENV_ROOT not in os.environ and entry is not None:
+        # A user with no assets setting gets them fetched into the cache on first use (pinned, sha256-checked).
+        print(f"[assets] {rel} not found; downloading it into {cache_dir()} (set {ENV_AUTO_DOWNLOAD}=0 to disable)")
+        download(only=[rel])
+        return find_asset_offline(rel)
     raise MissingAssetError(_missing_message(first_gap or rel, rel, roots))
+
+
+def find_asset_offline(relpath: str | os.PathLike) -> Path:
+    """`find_asset` without the automatic download."""
+    previous = os.environ.get(ENV_AUTO_DOWNLOAD)
+    os.environ[ENV_AUTO_DOWNLOAD] = "0"
+    try:
+        return find_asset(relpath)
+    finally:
+        if previous is None:
+            del os.environ[ENV_AUTO_DOWNLOAD]
+        else:
+            os.environ[ENV_AUTO_DOWNLOAD] = previous
 
 
 # --------------------------------------------------------------------------- status

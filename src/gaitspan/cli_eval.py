@@ -12,8 +12,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gaitspan.cli import Eval
-from gaitspan.eval.sim2sim import DEFAULT_VARIANTS
-from gaitspan.eval.terrain import DEFAULT_TERRAINS
+
+# Literal copies of eval.sim2sim.DEFAULT_VARIANTS / eval.terrain.DEFAULT_TERRAINS, so parsing the command
+# line imports no simulator (tests/test_report.py checks they agree).
+DEFAULT_VARIANTS = ("rl-ready", "official", "official-cg-elliptic")
+DEFAULT_TERRAINS = ("flat", "rough:0.02", "rough:0.04", "rough:0.06", "slope:5", "slope:10", "friction:0.3", "push:0.6")
 
 
 def _command_line() -> str:

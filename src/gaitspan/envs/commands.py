@@ -36,9 +36,9 @@ def bias_exponent(cfg: CommandConfig, progress: float) -> float:
     return cfg.bias_start + (cfg.bias_end - cfg.bias_start) * frac
 
 
-def sample_commands(cfg: CommandConfig, n: int, progress: float, generator: torch.Generator, device) -> torch.Tensor:
-    """(n, 3) commands (vx, vy, yaw rate); a ``standing_prob`` share is exactly zero."""
-    u = torch.rand(n, 4, generator=generator, device=device)
+def sample_commands(cfg: CommandConfig, n: int, progress: float, generator: torch.Generator) -> torch.Tensor:
+    """(n, 3) commands (vx, vy, yaw rate) on the generator's device; a ``standing_prob`` share is exactly zero."""
+    u = torch.rand(n, 4, generator=generator)
     p = bias_exponent(cfg, progress)
     lo, hi = cfg.lin_vel_x
     vx = lo + (hi - lo) * u[:, 0] ** (1.0 / p)

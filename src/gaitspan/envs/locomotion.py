@@ -27,6 +27,7 @@ class EnvConfig:
     num_envs: int = 64
     nthread: int = 0  # physics threads; 0 = all cores
     backend: str = "cpu"  # cpu | warp
+    device: str | None = None  # warp backend: "cuda", "cuda:1", "cpu" (None: CUDA if Warp finds one)
     terrain: str = "flat"  # flat | rough
     episode_s: float = 20.0
     control_dt: float = 0.02
@@ -76,11 +77,14 @@ class LocomotionEnv:
         self.layout = ObsLayout.for_seed(d, self.spec.ang_vel_obs_scale, self.spec.dof_vel_obs_scale)
         self.num_obs = self.layout.dim + 4 * len(cfg.wave_scales)
         self.num_privileged_obs = self.num_obs + 3 + 1 + 2 + 2
-        self.default_pose = torch.tensor(self.spec.default_pose, dtype=torch.float64)
-        self.pose_weights = torch.tensor(self.spec.pose_weights, dtype=f)
-        self.mirror_perm = torch.tensor(self.spec.mirror_perm, dtype=torch.long)
-        self.mirror_sign = torch.tensor(self.spec.mirror_sign, dtype=f)
-        self.rand = EnvRandomization.nominal(n, d)
+        # Host copies drive resets (sampled on the CPU generator); device copies are used every step.
+        self.default_pose_host = torch.tensor(self.spec.default_pose, dtype=torch.float64)
+        self.default_pose = self.default_pose_host.to(dev, self.sim.qpos.dtype)
+        self.pose_weights = torch.tensor(self.spec.pose_weights, dtype=f, device=dev)
+        self.mirror_perm = torch.tensor(self.spec.mirror_perm, dtype=torch.long, device=dev)
+        self.mirror_sign = torch.tensor(self.spec.mirror_sign, dtype=f, device=dev)
+        self.rand = EnvRandomization.nominal(n, d).to(dev)
+        self.gravity = torch.tensor(GRAVITY, dtype=self.sim.qpos.dtype, device=dev)
         self.gait = GaitClock(n, self.dt, dev, cfg.gait_period)
         self.command = torch.zeros(n, 3, device=dev)
         self.actions = torch.zeros(n, d, device=dev)  # last raw action (after the +-100 clip)
@@ -107,6 +111,10 @@ class LocomotionEnv:
         self.knee_ids = torch.tensor([m.body(b).id for b in s.knee_bodies])
         self.hip_ids = torch.tensor([m.body(b).id for b in s.hip_bodies])
         self.contact_adr = torch.tensor([int(m.sensor(f"{side}_foot_contact").adr[0]) for side in ("left", "right")])
+        dev = self.sim.device
+        self.qpos_idx_dev, self.qvel_idx_dev = self.qpos_idx.to(dev), self.qvel_idx.to(dev)
+        self.foot_ids, self.knee_ids = self.foot_ids.to(dev), self.knee_ids.to(dev)
+        self.hip_ids, self.contact_adr = self.hip_ids.to(dev), self.contact_adr.to(dev)
         self.kp = torch.tensor(s.kp, dtype=torch.float64)
         self.kd = torch.tensor(s.kd, dtype=torch.float64)
         self.default_mass = torch.tensor(m.body_mass)
@@ -130,7 +138,7 @@ class LocomotionEnv:
         for _ in range(int(seconds / m.opt.timestep)):
             mujoco.mj_step(m, d)
         mujoco.mj_forward(m, d)
-        return float(d.xpos[self.foot_ids.numpy(), 2].mean())
+        return float(d.xpos[self.foot_ids.cpu().numpy(), 2].mean())
 
     # ---------------------------------------------------------------- state views
     @property
@@ -141,14 +149,14 @@ class LocomotionEnv:
         q = self.sim.qpos
         quat = q[:, 3:7]
         xpos, xquat = self.sim.xpos, self.sim.xquat
-        g = torch.tensor(GRAVITY, dtype=q.dtype).expand(self.num_envs, 3)
+        g = self.gravity.expand(self.num_envs, 3)
         foot_quat = xquat[:, self.foot_ids]
         return dict(
             base_lin_vel=quat_rotate_inverse(quat, self.sim.qvel[:, 0:3]).float(),
             base_ang_vel=self.sim.qvel[:, 3:6].float(),  # the free joint's angular velocity is in the root frame
             projected_gravity=quat_rotate_inverse(quat, g).float(),
-            dof_pos=q[:, self.qpos_idx].float(),
-            dof_vel=self.sim.qvel[:, self.qvel_idx].float(),
+            dof_pos=q[:, self.qpos_idx_dev].float(),
+            dof_vel=self.sim.qvel[:, self.qvel_idx_dev].float(),
             root_pos=q[:, 0:3].float(),
             root_quat=quat.float(),
             foot_pos=xpos[:, self.foot_ids].float(),
@@ -186,13 +194,14 @@ class LocomotionEnv:
     reset = reset_all
 
     def _reset(self, ids: torch.Tensor) -> None:
+        ids = ids.cpu()
         n, rc = len(ids), self.cfg.randomization
         params = sample_physics(
             rc, ids, self.rand, default_mass=self.default_mass, default_ipos=self.default_ipos, kp=self.kp, kd=self.kd,
             root_body=self.root_body, torso_body=self.torso_body, nominal_friction=self.nominal_friction, gen=self.gen,
         )
         self.sim.set_params(ids, params)
-        qj, dqj = sample_reset_joints(rc, self.default_pose, n, self.gen)
+        qj, dqj = sample_reset_joints(rc, self.default_pose_host, n, self.gen)
         qpos = torch.zeros(n, self.model.nq, dtype=torch.float64)
         qvel = torch.zeros(n, self.model.nv, dtype=torch.float64)
         qpos[:, 2] = self.spec.spawn_height
@@ -215,7 +224,7 @@ class LocomotionEnv:
         if self.fixed_command is not None:
             self.command[ids] = self.fixed_command[ids].to(self.device)
         else:
-            self.command[ids] = sample_commands(self.cfg.commands, len(ids), self.progress, self.gen, self.device)
+            self.command[ids] = sample_commands(self.cfg.commands, len(ids), self.progress, self.gen).to(self.device)
         self._sample_gait_period(ids)
 
     def set_fixed_command(self, command: torch.Tensor | None) -> None:
@@ -226,11 +235,11 @@ class LocomotionEnv:
         if self.cfg.gait_period_range is not None:
             lo, hi = self.cfg.gait_period_range
             freq = 1.0 / hi + (1.0 / lo - 1.0 / hi) * torch.rand(len(ids), generator=self.gen)
-            self.gait.period[ids] = (1.0 / freq).to(self.device, torch.float32)
+            self.gait.period[ids.to(self.device)] = (1.0 / freq).to(self.device, torch.float32)
 
     def _push_interval(self, n: int) -> torch.Tensor:
         lo, hi = self.cfg.randomization.push_interval_s
-        return lo + (hi - lo) * torch.rand(n, generator=self.gen)
+        return (lo + (hi - lo) * torch.rand(n, generator=self.gen)).to(self.device)
 
     # ---------------------------------------------------------------- step
     def step(self, actions: torch.Tensor):
@@ -239,7 +248,7 @@ class LocomotionEnv:
         delayed = self.rand.action_delay.bool()[:, None]
         self.applied = torch.where(delayed, self.actions, a)  # one-step delay: last step's action still acts
         self.actions = a
-        target = self.default_pose + self.rand.dof_bias + self.spec.action_scale * self.applied.double()
+        target = self.default_pose + self.rand.dof_bias + self.spec.action_scale * self.applied.to(self.default_pose.dtype)
         self.sim.set_ctrl(target)
         self.sim.step(self.cfg.substeps)
 
@@ -300,13 +309,14 @@ class LocomotionEnv:
             self.push_timer -= self.dt
             pushed = (self.push_timer <= 0).nonzero().flatten()
             if len(pushed):
-                self.sim.add_base_velocity(pushed, sample_push(self.cfg.randomization, len(pushed), self.gen))
+                self.sim.add_base_velocity(pushed, sample_push(self.cfg.randomization, len(pushed), self.gen).to(self.device))
                 self.push_timer[pushed] = self._push_interval(len(pushed))
 
     @property
     def _ankle_roll_idx(self) -> torch.Tensor:
         names = self.spec.joint_names
-        return torch.tensor([names.index(j) for j in self.spec.ankle_roll_joints if j in names], dtype=torch.long)
+        return torch.tensor([names.index(j) for j in self.spec.ankle_roll_joints if j in names], dtype=torch.long,
+                            device=self.device)
 
     def _accumulate(self, terms: dict[str, torch.Tensor], k: dict[str, torch.Tensor]) -> None:
         err = torch.linalg.norm(self.command[:, :2] - k["base_lin_vel"][:, :2], dim=1)
@@ -370,6 +380,6 @@ def _make_backend(cfg: EnvConfig, model: mujoco.MjModel):
     if cfg.backend == "warp":
         from gaitspan.sim.warp import WarpBackend
 
-        return WarpBackend(model, cfg.num_envs)
+        return WarpBackend(model, cfg.num_envs, device=cfg.device)
     raise ValueError(f"unknown backend {cfg.backend!r}: choose cpu or warp")
 

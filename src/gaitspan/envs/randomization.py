@@ -39,6 +39,9 @@ class EnvRandomization:
     torso_mass_add: torch.Tensor  # (N,)
     kp_scale: torch.Tensor  # (N, D)
 
+    def to(self, device) -> "EnvRandomization":
+        return EnvRandomization(*(getattr(self, f).to(device) for f in self.__dataclass_fields__))
+
     @staticmethod
     def nominal(n: int, d: int) -> "EnvRandomization":
         f = torch.float64
@@ -64,12 +67,14 @@ def sample_physics(
 ) -> PhysicsParams:
     """New physical parameters for envs ``ids``; records the per-env quantities in ``state``."""
     n, d = len(ids), kp.shape[0]
+    dev = state.friction.device
+    ids_dev = ids.to(dev)
     if not cfg.enabled:
-        state.action_delay[ids] = 0
-        state.dof_bias[ids] = 0.0
-        state.friction[ids] = nominal_friction
-        state.torso_mass_add[ids] = 0.0
-        state.kp_scale[ids] = 1.0
+        state.action_delay[ids_dev] = 0
+        state.dof_bias[ids_dev] = 0.0
+        state.friction[ids_dev] = nominal_friction
+        state.torso_mass_add[ids_dev] = 0.0
+        state.kp_scale[ids_dev] = 1.0
         return PhysicsParams(
             body_mass=default_mass.expand(n, -1).clone(), body_ipos=default_ipos.expand(n, -1, -1).clone(),
             kp=kp.expand(n, -1).clone(), kd=kd.expand(n, -1).clone(),
@@ -83,11 +88,11 @@ def sample_physics(
     kd_scale = _uniform(*cfg.kp_kd_scale, (n, d), gen)
     friction = _uniform(*cfg.friction, (n,), gen)
     lo, hi = cfg.action_delay_steps
-    state.action_delay[ids] = torch.randint(lo, hi + 1, (n,), generator=gen)
-    state.dof_bias[ids] = _uniform(-cfg.dof_default_bias, cfg.dof_default_bias, (n, d), gen)
-    state.friction[ids] = friction
-    state.torso_mass_add[ids] = torso_add
-    state.kp_scale[ids] = kp_scale
+    state.action_delay[ids_dev] = torch.randint(lo, hi + 1, (n,), generator=gen).to(dev)
+    state.dof_bias[ids_dev] = _uniform(-cfg.dof_default_bias, cfg.dof_default_bias, (n, d), gen).to(dev, state.dof_bias.dtype)
+    state.friction[ids_dev] = friction.to(dev, state.friction.dtype)
+    state.torso_mass_add[ids_dev] = torso_add.to(dev, state.torso_mass_add.dtype)
+    state.kp_scale[ids_dev] = kp_scale.to(dev, state.kp_scale.dtype)
     return PhysicsParams(body_mass=mass, body_ipos=ipos, friction=friction, kp=kp * kp_scale, kd=kd * kd_scale)
 
 

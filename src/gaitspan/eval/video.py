@@ -181,10 +181,11 @@ def write_mp4(frames: list[np.ndarray], path: str | Path, fps: int) -> Path:
 
 
 def record_ramp(
-    policy_loader: Callable[[LocomotionEnv], Policy], cfg: RampConfig, video: VideoConfig = VideoConfig(),
+    policy_loader: Callable[[LocomotionEnv], Policy], cfg: RampConfig, video: VideoConfig | None = None,
     terrain: Terrain = Terrain(), progress: bool = True,
 ) -> tuple[list[np.ndarray], RampResult]:
     """Run a ramp with one env and keep its rendered frames; ``policy_loader(env)`` builds the policy."""
+    video = video or VideoConfig()
     model = video_model(cfg.robot, terrain, video.width, video.height)
     rc = terrain_randomization(terrain, cfg.randomization, floor_friction(model))
     cfg = dataclasses.replace(cfg, num_envs=1, randomization=rc.enabled)  # pushes switch randomization on
