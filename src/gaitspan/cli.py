@@ -110,6 +110,12 @@ def main(argv: list[str] | None = None) -> int:
         {name: cls for name, cls in SUBCOMMANDS.items()}, args=argv, prog="gaitspan",
         description="GaitSpan: grow a frozen walking seed into jogging and running.",
     )
+    import os
+
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:  # launched by torchrun: one process per rank
+        from gaitspan.train.distributed import init_distributed
+
+        init_distributed()
     try:
         return int(cmd.run() or 0)
     except GaitSpanError as err:  # bad input: one clear line, no traceback

@@ -128,7 +128,7 @@ def write_metrics(out_dir: Path, results: dict[str, dict[float, dict]], cfg: Swe
         "policies": {name: {f"{s:g}": m for s, m in per.items()} for name, per in results.items()},
     }
     path = out_dir / "metrics.json"
-    path.write_text(json.dumps(payload, indent=2))
+    path.write_text(json.dumps(_finite_or_null(payload), indent=2, allow_nan=False))
     keys = sorted({k for per in results.values() for m in per.values() for k in m})
     rows = [",".join(["policy", "speed", *keys])]
     for name, per in results.items():
@@ -136,3 +136,14 @@ def write_metrics(out_dir: Path, results: dict[str, dict[float, dict]], cfg: Swe
             rows.append(",".join([name, f"{s:g}", *(str(m.get(k, "")) for k in keys)]))
     (out_dir / "metrics.csv").write_text("\n".join(rows) + "\n")
     return path
+
+
+def _finite_or_null(value):
+    """JSON has no NaN: a metric undefined for a rollout (e.g. tracking error when every env fell) is null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_null(v) for v in value]
+    return value

@@ -167,3 +167,10 @@ def max_divergence(source: nn.Module | Iterable[torch.Tensor]) -> float:
     local = (flat - reference).abs().max()
     dist.all_reduce(local, op=dist.ReduceOp.MAX)
     return float(local)
+
+
+def local_device(device: str | None) -> str | None:
+    """The simulation device of this rank: as given, else ``cuda:<local rank>`` under torchrun on a GPU machine."""
+    if device is not None or not is_distributed() or not torch.cuda.is_available():
+        return device
+    return f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}"

@@ -27,6 +27,7 @@ from gaitspan.policies.seed import SeedPolicy
 from gaitspan.rewards.anchor import AnchorConfig, AnchorInputs, PhasePrototypes, self_anchored_loss, self_similarity_features
 from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate
 from gaitspan.rewards.task import TaskRewardConfig
+from gaitspan.train import distributed as ddp
 from gaitspan.train.runner import RunConfig, Runner
 
 ABLATIONS = ("full", "vanilla", "gaitwave_only", "hslip_only")
@@ -42,12 +43,15 @@ class Grow:
     seconds: float | None = 300.0
     steps: int | None = None
     envs: int = 64
+    backend: Literal["cpu", "warp"] = "cpu"
+    device: str | None = None  # warp backend: cuda / cuda:N / cpu (default: this rank's GPU, else CPU)
     threads: int = 0
     torch_threads: int = 0
     max_speed: float = 2.2
     ablation: Literal["full", "vanilla", "gaitwave_only", "hslip_only"] = "full"
     hslip_levels: tuple[Literal["global", "upper", "lower"], ...] = ("global", "upper", "lower")
     anchor: AnchorConfig = field(default_factory=AnchorConfig)  # set a weight to 0 to switch a term off
+    residual_log_std_init: float = -4.0  # small first exploration around the seed waves (std 0.02 pre-tanh)
     randomization: bool = True
     resume: bool = False
     checkpoint_minutes: float = 5.0
@@ -60,7 +64,7 @@ class Grow:
         agent_cfg = fastsac_preset(self.preset)
         actor_cfg = GaitSpanActorConfig(
             variant="vanilla" if self.ablation in ("vanilla", "hslip_only") else "gaitspan",
-            residual_hidden_dims=agent_cfg.actor_hidden_dims,
+            residual_hidden_dims=agent_cfg.actor_hidden_dims, residual_log_std_init=self.residual_log_std_init,
         )
         env = LocomotionEnv(grow_env_config(self, actor_cfg.wave_scales))
         seed = load_seed(self.seed, env)
@@ -95,7 +99,8 @@ def grow_env_config(cfg: Grow, wave_scales: tuple[float, ...]) -> EnvConfig:
                             use_lower="lower" in cfg.hslip_levels)
     rewards = dataclasses.replace(TaskRewardConfig(), hslip=hslip)
     env_cfg = EnvConfig(
-        robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, seed=cfg.run_seed,
+        robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, seed=ddp.rank_seed(cfg.run_seed),
+        backend=cfg.backend, device=ddp.local_device(cfg.device),
         commands=CommandConfig.growth(cfg.max_speed), rewards=rewards, wave_scales=wave_scales,
     )
     env_cfg.randomization.enabled = cfg.randomization
@@ -245,7 +250,8 @@ class SelfAnchorHook:
         with torch.no_grad():
             alpha = memory.field(speeds, state)
         for k in range(alpha.shape[1]):
-            writer.add_scalars(f"coefficients/alpha_{k}", {f"v{s:.1f}": float(a) for s, a in zip(speeds, alpha[:, k])}, step)
+            for speed, value in zip(speeds.tolist(), alpha[:, k].tolist()):
+                writer.add_scalar(f"coefficients/alpha{k}_v{speed:.1f}", value, step)
 
     def state_dict(self) -> dict:
         return {"prototypes": self.prototypes.state_dict()}

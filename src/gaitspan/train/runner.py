@@ -19,6 +19,7 @@ import torch
 from tqdm import tqdm
 
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig
+from gaitspan.train import distributed as ddp
 from gaitspan.train.checkpoint import load_checkpoint, rng_state, save_checkpoint, seed_everything, set_rng_state
 
 CHECKPOINT_NAME = "last.pt"
@@ -61,8 +62,17 @@ class Runner:
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.device = torch.device(env.device)
-        seed_everything(run_cfg.seed)  # before building networks, so initial weights follow the seed
+        # Data parallel under torchrun: each rank its own envs and replay shard; rank 0 logs and checkpoints.
+        self.distributed = ddp.is_distributed()
+        seed_everything(ddp.rank_seed(run_cfg.seed))  # before building networks, so initial weights follow the seed
         self.agent = FastSAC.from_env(env, agent_cfg, actor)
+        if self.distributed:
+            for module in (self.agent.actor, self.agent.critic, self.agent.target_critic):
+                ddp.broadcast_parameters(module)
+            ddp.broadcast_parameters([self.agent.log_alpha])
+            ddp.average_gradients_before_step(
+                self.agent.actor_optimizer, self.agent.critic_optimizer, self.agent.alpha_optimizer
+            )
         self.replay = self.agent.make_replay_buffer(env.num_envs)
         self.hook = hook
         if hook is not None and hasattr(hook, "bind"):
@@ -102,7 +112,24 @@ class Runner:
         return state
 
     def save(self, path: Path | None = None) -> Path:
-        return save_checkpoint(path or self.checkpoint_path, self.checkpoint_state())
+        path = path or self.checkpoint_path
+        if ddp.is_main():  # ranks hold identical networks; rank 0 writes
+            save_checkpoint(path, self.checkpoint_state())
+        return path
+
+    def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
+        """Normaliser statistics over every rank's observations, so the ranks' normalisers stay identical."""
+        if self.distributed:
+            obs, priv = ddp.all_gather_cat(obs), ddp.all_gather_cat(priv)
+        self.agent.observe(obs, priv)
+
+    def _agree(self, flag: bool) -> bool:
+        """True on every rank if it is true on any: stop decisions must be collective, or ranks deadlock."""
+        if not self.distributed:
+            return flag
+        t = torch.tensor(float(flag), device=self.device)
+        torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
+        return bool(t.item())
 
     def _resume(self) -> None:
         if not self.checkpoint_path.exists():
@@ -162,7 +189,7 @@ class Runner:
     def _budget_reached(self, start: float) -> str | None:
         if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
             return "steps"
-        if self.run_cfg.seconds is not None and time.perf_counter() - start >= self.run_cfg.seconds:
+        if self.run_cfg.seconds is not None and self._agree(time.perf_counter() - start >= self.run_cfg.seconds):
             return "seconds"
         return None
 
@@ -181,7 +208,8 @@ class Runner:
         env, agent, cfg = self.env, self.agent, self.run_cfg
         from torch.utils.tensorboard import SummaryWriter  # lazy: importing tensorboard is slow
 
-        writer = SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
+        writer = (SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
+                  if ddp.is_main() else _NullWriter())
         num_envs = env.num_envs
         ep_return = torch.zeros(num_envs, device=self.device)
         ep_length = torch.zeros(num_envs, device=self.device)
@@ -193,7 +221,7 @@ class Runner:
         self._call_start = start
         result: RunResult | None = None
         obs, priv = env.reset()
-        agent.observe(obs, priv)
+        self._observe(obs, priv)
         try:
             while (reason := self._budget_reached(start)) is None:
                 loop_start = time.perf_counter()
@@ -212,11 +240,11 @@ class Runner:
                     time_outs = info.get("time_outs")
                     time_outs = torch.zeros_like(done) if time_outs is None else time_outs.bool()
                     final_obs, final_priv = self._terminal_observations(info, next_obs, next_priv, done)
-                    if cfg.nan_guard and not _all_finite(next_obs, next_priv, reward, final_obs, final_priv):
+                    if cfg.nan_guard and self._agree(not _all_finite(next_obs, next_priv, reward, final_obs, final_priv)):
                         result = self._nan_stop("observations or rewards from the env")
                         break
                     self.replay.add(obs, priv, actions, reward, done & ~time_outs, final_obs, final_priv)
-                    agent.observe(next_obs, next_priv)
+                    self._observe(next_obs, next_priv)
                     ep_return += reward
                     ep_length += 1
                     stats.add_episodes(ep_return, ep_length, done, info.get("episode"))
@@ -228,7 +256,7 @@ class Runner:
                     with self._timed("update"):
                         metrics = agent.train_step(self.replay)
                     self.num_updates += self.agent_cfg.num_updates_per_step
-                    if cfg.nan_guard and not _all_finite(*metrics.values()):
+                    if cfg.nan_guard and self._agree(not _all_finite(*metrics.values())):
                         result = self._nan_stop(f"losses ({', '.join(metrics)})")
                         break
                     stats.add_metrics(metrics)
@@ -280,7 +308,7 @@ class Runner:
             bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
 
     def _progress_bar(self) -> tqdm:
-        disable = not self.run_cfg.progress_bar
+        disable = not self.run_cfg.progress_bar or not ddp.is_main()
         if self.run_cfg.steps is not None:
             return tqdm(total=self.run_cfg.steps, initial=self.global_step, unit="step", disable=disable)
         return tqdm(total=math.ceil(self.run_cfg.seconds), unit="s", disable=disable)
@@ -290,6 +318,13 @@ class Runner:
             bar.update(self.global_step - bar.n)
         else:
             bar.update(max(0, int(time.perf_counter() - start) - bar.n))
+
+
+class _NullWriter:
+    """TensorBoard writer of the ranks that do not log."""
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: None
 
 
 def _all_finite(*tensors: torch.Tensor) -> bool:

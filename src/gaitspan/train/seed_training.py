@@ -22,6 +22,7 @@ from gaitspan.envs.commands import CommandConfig
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
 from gaitspan.policies.seed import MLPSpec, SeedPolicy, save_seed_checkpoint
 from gaitspan.rewards.task import TaskRewardConfig
+from gaitspan.train import distributed as ddp
 from gaitspan.train.runner import RunConfig, Runner
 
 
@@ -34,6 +35,8 @@ class TrainSeed:
     seconds: float | None = 600.0  # wall-clock budget of this call
     steps: int | None = None  # total vectorised env steps (over resumes)
     envs: int = 128
+    backend: Literal["cpu", "warp"] = "cpu"
+    device: str | None = None  # warp backend: cuda / cuda:N / cpu (default: this rank's GPU, else CPU)
     threads: int = 0  # physics threads (0: all cores)
     torch_threads: int = 0  # 0: torch's default
     seed: int = 0
@@ -67,7 +70,8 @@ class TrainSeed:
 
 def seed_env_config(cfg: TrainSeed) -> EnvConfig:
     env_cfg = EnvConfig(
-        robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, terrain=cfg.terrain, seed=cfg.seed,
+        robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, terrain=cfg.terrain, seed=ddp.rank_seed(cfg.seed),
+        backend=cfg.backend, device=ddp.local_device(cfg.device),
         commands=CommandConfig(), rewards=TaskRewardConfig.walking(),
     )
     env_cfg.randomization.enabled = cfg.randomization

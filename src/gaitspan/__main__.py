@@ -1,0 +1,7 @@
+"""``python -m gaitspan`` (and ``torchrun ... -m gaitspan``) runs the ``gaitspan`` command."""
+
+import sys
+
+from gaitspan.cli import main
+
+sys.exit(main())
