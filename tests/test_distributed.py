@@ -147,3 +147,20 @@ def test_single_process_fallbacks(monkeypatch):
     p.grad = torch.full((2,), 3.0)
     ddp.all_reduce_gradients([p])
     assert torch.equal(p.grad, torch.full((2,), 3.0))
+
+
+def test_torchrun_train_seed_cli_keeps_ranks_in_sync(tmp_path):
+    """The real command under torchrun: 2 CPU ranks (gloo), each its own envs, a few updates, ranks identical."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2", "-m", "gaitspan",
+           "train-seed", "--robot", "g1_29dof", "--steps", "14", "--seconds", "None", "--envs", "4",
+           "--threads", "1", "--torch-threads", "1", "--out", str(tmp_path / "run")]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    line = next(ln for ln in done.stdout.splitlines() if "max parameter divergence" in ln)
+    assert "2 ranks" in line and line.rstrip().endswith("divergence 0")
+    assert (tmp_path / "run" / "last.pt").exists() and (tmp_path / "run" / "seed.onnx").exists()

@@ -79,14 +79,17 @@ class Grow:
                       checkpoint_every_minutes=self.checkpoint_minutes),
             self.out, actor=actor, hook=hook,
         )
-        (self.out / "config.json").write_text(json.dumps({
-            "command": "gaitspan " + shlex.join(sys.argv[1:]), "grow": dataclasses.asdict(self),
-            "env": dataclasses.asdict(env.cfg), "fastsac": dataclasses.asdict(runner.agent_cfg),
-            "actor": actor_cfg.to_dict(),
-        }, indent=2, default=str))
+        if ddp.is_main():
+            (self.out / "config.json").write_text(json.dumps({
+                "command": "gaitspan " + shlex.join(sys.argv[1:]), "grow": dataclasses.asdict(self),
+                "env": dataclasses.asdict(env.cfg), "fastsac": dataclasses.asdict(runner.agent_cfg),
+                "actor": actor_cfg.to_dict(),
+            }, indent=2, default=str))
         result = runner.learn()
         if result.status == "nan":
             return 1
+        if not ddp.is_main():
+            return 0
         path = save_policy(runner, actor, self.out / "policy.pt", seed_file=seed_file(self.seed, env))
         print(f"grown policy: {path}")
         return 0

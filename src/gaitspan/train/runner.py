@@ -287,7 +287,11 @@ class Runner:
         message = (
             f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s; saved {path}"
         )
-        print(message)
+        if self.distributed:
+            gap = max(ddp.max_divergence(m) for m in (agent.actor, agent.critic, agent.obs_normalizer))
+            message += f"; {ddp.world_size()} ranks, max parameter divergence {gap:.3g}"
+        if ddp.is_main():
+            print(message)
         return RunResult(reason, self.global_step, path, message)
 
     # ---------------------------------------------------------------- logging / progress

@@ -56,13 +56,16 @@ class TrainSeed:
                       checkpoint_every_minutes=self.checkpoint_minutes),
             self.out,
         )
-        (self.out / "config.json").write_text(json.dumps({
-            "command": "gaitspan " + shlex.join(sys.argv[1:]), "train_seed": dataclasses.asdict(self),
-            "env": dataclasses.asdict(env.cfg), "fastsac": dataclasses.asdict(runner.agent_cfg),
-        }, indent=2, default=str))
+        if ddp.is_main():
+            (self.out / "config.json").write_text(json.dumps({
+                "command": "gaitspan " + shlex.join(sys.argv[1:]), "train_seed": dataclasses.asdict(self),
+                "env": dataclasses.asdict(env.cfg), "fastsac": dataclasses.asdict(runner.agent_cfg),
+            }, indent=2, default=str))
         result = runner.learn()
         if result.status == "nan":
             return 1
+        if not ddp.is_main():
+            return 0
         pt, onnx = export_seed(runner.agent, env, self.out / "seed")
         print(f"seed policy: {pt} and {onnx}")
         return 0
