@@ -42,48 +42,6 @@ class Robots:
         return 0
 
 
-@dataclass
-class Eval:
-    """Speed sweep of one or more policies (ONNX files or GaitSpan checkpoints) at constant forward commands."""
-
-    policy: tuple[str, ...]  # PATH or NAME=PATH, several for a side-by-side sweep
-    robot: str = "g1_29dof"
-    speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)
-    envs: int = 8  # envs per speed
-    seconds: float = 20.0
-    warmup: float = 5.0  # s skipped before metrics
-    randomization: bool = True
-    terrain: Literal["flat", "rough"] = "flat"
-    threads: int = 0
-    seed: int = 0
-    out: Path = Path("out/eval")
-
-    def run(self) -> int:
-        from gaitspan.eval.sweep import SweepConfig, format_table, run_sweep, sweep_env, write_metrics
-        from gaitspan.policies.loading import load_policy, parse_policy_args, policy_wave_scales
-
-        cfg = SweepConfig(
-            robot=self.robot, speeds=self.speeds, envs_per_speed=self.envs, seconds=self.seconds,
-            warmup_s=self.warmup, randomization=self.randomization, terrain=self.terrain, nthread=self.threads,
-            seed=self.seed,
-        )
-        envs: dict[tuple, object] = {}  # one env per observation variant (GaitSpan policies add a phase block)
-        results = {}
-        for name, path in parse_policy_args(self.policy):
-            wave_scales = policy_wave_scales(path)
-            if wave_scales not in envs:
-                envs[wave_scales] = sweep_env(dataclasses.replace(cfg, extra_env={"wave_scales": wave_scales}))
-            env = envs[wave_scales]
-            policy = load_policy(path, env)
-            print(f"evaluating {name} ({path}) on {self.robot}: speeds {list(self.speeds)}, {self.envs} envs each")
-            results[name] = run_sweep(policy, cfg, env=env)["metrics"]
-        command = "gaitspan " + shlex.join(sys.argv[1:])
-        path = write_metrics(self.out, results, cfg, command)
-        print(format_table(results))
-        print(f"wrote {path}")
-        return 0
-
-
 def _train_seed():
     from gaitspan.train.seed_training import TrainSeed
 
@@ -96,12 +54,18 @@ def _grow():
     return Grow
 
 
+def _evaluation() -> dict:
+    from gaitspan import cli_eval
+
+    return {"eval": cli_eval.Eval, "report": cli_eval.Report, "play": cli_eval.Play, "export": cli_eval.Export}
+
+
 SUBCOMMANDS = {
     "assets": Assets,
     "robots": Robots,
-    "eval": Eval,
     "train-seed": _train_seed(),
     "grow": _grow(),
+    **_evaluation(),
 }
 
 

@@ -1,17 +1,15 @@
-"""Evaluation subcommands for the ``gaitspan`` command: ``report``, ``play``, and ``eval`` with
-``--sim2sim`` / ``--terrains`` / ``--ramp``. Wire them into ``cli.SUBCOMMANDS``:
-
-    "eval": EvalPlus, "report": Report, "play": Play
-"""
+"""Evaluation subcommands of ``gaitspan``: ``eval`` (speed sweeps, with ``--sim2sim`` / ``--terrains`` /
+``--ramp``), ``report``, ``play`` and ``export``."""
 
 from __future__ import annotations
 
+import dataclasses
 import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
-from gaitspan.cli import Eval
 
 # Literal copies of eval.sim2sim.DEFAULT_VARIANTS / eval.terrain.DEFAULT_TERRAINS, so parsing the command
 # line imports no simulator (tests/test_report.py checks they agree).
@@ -24,7 +22,45 @@ def _command_line() -> str:
 
 
 @dataclass
-class EvalPlus(Eval):
+class Sweep:
+    """The plain speed sweep (the base of `gaitspan eval`)."""
+
+    policy: tuple[str, ...]  # PATH or NAME=PATH, several for a side-by-side sweep
+    robot: str = "g1_29dof"
+    speeds: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)
+    envs: int = 8  # envs per speed
+    seconds: float = 20.0
+    warmup: float = 5.0  # s skipped before metrics
+    randomization: bool = True
+    terrain: Literal["flat", "rough"] = "flat"
+    threads: int = 0
+    seed: int = 0
+    out: Path = Path("out/eval")
+
+    def run(self) -> int:
+        from gaitspan.eval.sweep import SweepConfig, format_table, run_sweep, sweep_env, write_metrics
+        from gaitspan.policies.loading import load_policy, parse_policy_args
+
+        cfg = SweepConfig(
+            robot=self.robot, speeds=self.speeds, envs_per_speed=self.envs, seconds=self.seconds,
+            warmup_s=self.warmup, randomization=self.randomization, terrain=self.terrain, nthread=self.threads,
+            seed=self.seed,
+        )
+        env = sweep_env(cfg)
+        results = {}
+        for name, path in parse_policy_args(self.policy):
+            policy = load_policy(path, env)
+            print(f"evaluating {name} ({path}) on {self.robot}: speeds {list(self.speeds)}, {self.envs} envs each")
+            results[name] = run_sweep(policy, cfg, env=env)["metrics"]
+        command = "gaitspan " + shlex.join(sys.argv[1:])
+        path = write_metrics(self.out, results, cfg, command)
+        print(format_table(results))
+        print(f"wrote {path}")
+        return 0
+
+
+@dataclass
+class Eval(Sweep):
     """Speed sweep of one or more policies; optionally also on other simulations, other terrains, and a speed ramp."""
 
     sim2sim: bool = False  # also run the sweep on the sims in --sim-variants, side by side with the RL-ready one
@@ -167,23 +203,19 @@ class Play:
         return 0
 
 
-EVAL_SUBCOMMANDS = {"eval": EvalPlus, "report": Report, "play": Play}
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``gaitspan`` with these subcommands in place (until cli.SUBCOMMANDS carries them)."""
-    import tyro
+@dataclass
+class Export:
+    """Export a policy (released/project seed or grown GaitSpan policy) to one ONNX graph with metadata."""
 
-    from gaitspan.cli import SUBCOMMANDS
-    from gaitspan.errors import GaitSpanError
+    policy: Path
+    robot: str = "g1_29dof"
+    out: Path = Path("policy.onnx")
 
-    cmd = tyro.extras.subcommand_cli_from_dict({**SUBCOMMANDS, **EVAL_SUBCOMMANDS}, args=argv, prog="gaitspan")
-    try:
-        return int(cmd.run() or 0)
-    except GaitSpanError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    def run(self) -> int:
+        from gaitspan.policies.export import export_policy
 
-
-if __name__ == "__main__":
-    sys.exit(main())
+        path = export_policy(self.policy, self.robot, self.out)
+        print(f"wrote {path}")
+        return 0

@@ -175,13 +175,15 @@ class FastSAC:
         noise = torch.zeros_like(mean) if deterministic else torch.randn_like(mean)
         pre_tanh = mean + log_std.exp() * noise
         squashed = torch.tanh(pre_tanh)
-        if len(out) > 2:  # composed actor: deterministic offset + stochastic residual
-            actions = torch.maximum(torch.minimum(out[2].float() + self.action_scale * squashed, self.action_high),
-                                    self.action_low)
+        scale = self.action_scale
+        if len(out) > 2:  # composed actor: deterministic offset + stochastic residual of its own range
+            scale = getattr(self.actor, "residual_scale", None)
+            scale = self.action_scale if scale is None else torch.minimum(scale.to(mean.device), self.action_scale)
+            actions = torch.maximum(torch.minimum(out[2].float() + scale * squashed, self.action_high), self.action_low)
         else:
-            actions = self.action_bias + self.action_scale * squashed
+            actions = self.action_bias + scale * squashed
         gaussian_log_prob = -0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)
-        log_prob = (gaussian_log_prob - _log_one_minus_tanh_sq(pre_tanh) - self.action_scale.log()).sum(-1)
+        log_prob = (gaussian_log_prob - _log_one_minus_tanh_sq(pre_tanh) - scale.log()).sum(-1)
         return actions, log_prob
 
     @torch.no_grad()

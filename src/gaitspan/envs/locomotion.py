@@ -356,6 +356,13 @@ class LocomotionEnv:
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
         return actions[:, self.mirror_perm] * self.mirror_sign
 
+    def set_wave_scales(self, scales: tuple[float, ...]) -> None:
+        """Observe the GaitWave phase block for these scales (or none): a policy's observation decides it."""
+        self.cfg.wave_scales = tuple(scales)
+        self.num_obs = self.layout.dim + 4 * len(self.cfg.wave_scales)
+        self.num_privileged_obs = self.num_obs + 3 + 1 + 2 + 2
+        self.obs, self.priv = self._observations(self._kin)
+
     def set_training_progress(self, progress: float) -> None:
         """Training progress in [0, 1] (the runner calls this every step): drives the command bias ramp."""
         self.progress = progress

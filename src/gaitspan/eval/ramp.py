@@ -21,7 +21,7 @@ from tqdm import tqdm
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.errors import GaitSpanError
 from gaitspan.eval.metrics import Rollout, summarize
-from gaitspan.eval.sweep import SweepConfig, sweep_env
+from gaitspan.eval.sweep import SweepConfig, match_observation, sweep_env
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 StepHook = Callable[[int, LocomotionEnv], None]
@@ -88,6 +88,7 @@ def run_ramp(
 ) -> RampResult:
     """Roll ``policy`` out under a linear speed ramp; ``on_step(t, env)`` runs after every step (video)."""
     env = env or ramp_env(cfg)
+    match_observation(env, policy)
     n = env.num_envs
     steps = int(round(cfg.seconds / env.dt))
     speeds = ramp_speeds(cfg.start_speed, cfg.end_speed, steps)

@@ -62,10 +62,16 @@ def sweep_env(cfg: SweepConfig, model: mujoco.MjModel | None = None) -> Locomoti
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
 
+def match_observation(env: LocomotionEnv, policy) -> None:
+    """A GaitSpan policy observes the GaitWave phase block of its scales; seeds observe none."""
+    env.set_wave_scales(tuple(getattr(policy, "wave_scales", ())))
+
+
 @torch.no_grad()
 def run_sweep(policy: Policy, cfg: SweepConfig, env: LocomotionEnv | None = None, progress: bool = True) -> dict:
     """Roll ``policy`` out at every speed; returns {speed: metrics dict} plus the raw rollouts."""
     env = env or sweep_env(cfg)
+    match_observation(env, policy)
     e = cfg.envs_per_speed
     speed_of_env = torch.tensor(cfg.speeds, dtype=torch.float32).repeat_interleave(e)
     command = torch.zeros(env.num_envs, 3)

@@ -49,6 +49,7 @@ class GaitSpanActorConfig:
     log_std_min: float = -5.0
     log_std_max: float = 0.0
     residual_log_std_init: float | None = None  # None: mid-range, as GaussianActor
+    residual_range: float | None = None  # |a_res| bound in raw action units (None: half the action box)
     seed_action_input_scale: float = 0.25  # a_seed^(0) enters the residual as joint-target radians
     default_command_bound: float = 1.0  # |vx|, |vy| box for R_seed where the seed's metadata gives none
     wave_phase_start: int | None = None  # column of the wave_phase block; None: right after the seed layout
@@ -129,6 +130,8 @@ class GaitSpanActor(nn.Module):
         self.residual = GaussianActor(
             obs_dim + action_dim, action_dim, cfg.residual_hidden_dims, cfg.layer_norm, cfg.log_std_min, cfg.log_std_max
         )  # zero mean head: a = a_wave at start
+        # FastSAC reads this: the residual's squashed Gaussian spans +-residual_range around a_wave.
+        self.residual_scale = None if cfg.residual_range is None else torch.full((action_dim,), cfg.residual_range)
         if cfg.residual_log_std_init is not None:
             unit = 2 * (cfg.residual_log_std_init - cfg.log_std_min) / (cfg.log_std_max - cfg.log_std_min) - 1
             with torch.no_grad():
@@ -205,7 +208,10 @@ class GaitSpanActor(nn.Module):
         """clip(a_wave + (high - low) / 2 * tanh(mean), low, high), as FastSAC acts deterministically."""
         low, high = bounds
         mean, _, a_wave = self(obs_norm, obs_raw)
-        return torch.maximum(torch.minimum(a_wave + (high - low) / 2 * torch.tanh(mean), high), low)
+        scale = (high - low) / 2
+        if self.residual_scale is not None:
+            scale = torch.minimum(self.residual_scale.to(scale.device), scale)
+        return torch.maximum(torch.minimum(a_wave + scale * torch.tanh(mean), high), low)
 
     def obs_layout(self) -> ObsLayout:
         """The full actor observation as a layout (seed terms, then wave_phase), for export metadata."""
@@ -251,6 +257,11 @@ class GaitSpanPolicy(nn.Module):
     def metadata(self):
         return self.actor.seed.metadata
 
+    @property
+    def wave_scales(self) -> tuple[float, ...]:
+        """The phase scales whose wave_phase block this policy observes (empty for the vanilla variant)."""
+        return tuple(self.actor.scales)
+
     def check_robot(self, joint_names, robot_name: str = "robot") -> None:
         self.actor.seed.check_robot(joint_names, robot_name)  # the grown policy keeps the seed's joint order
 
@@ -268,10 +279,10 @@ class GaitSpanPolicy(nn.Module):
         obs = obs.float()
         return self.actor.deterministic_action(self.normalize(obs), obs, (self.action_low, self.action_high))
 
-    def export_onnx(self, path: str | Path, **kwargs: Any) -> Path:
+    def export_onnx(self, path: str | Path, extra_metadata: Mapping[str, Any] | None = None, **kwargs: Any) -> Path:
         """One ONNX graph obs [N, obs_dim] -> action, with the seed's metadata and the full obs layout."""
         metadata = {**self.metadata.to_dict(), "obs_layout": self.actor.obs_layout().to_dict(),
-                    "gaitspan_actor_config": self.actor.cfg.to_dict()}
+                    "gaitspan_actor_config": self.actor.cfg.to_dict(), **(extra_metadata or {})}
         return export_onnx(self, path, self.obs_dim, metadata, **kwargs)
 
 

@@ -32,15 +32,6 @@ def parse_policy_args(args: tuple[str, ...] | list[str]) -> list[tuple[str, Path
     return out
 
 
-def policy_wave_scales(path: str | Path) -> tuple[float, ...]:
-    """The GaitWave phase scales a policy's observation carries (empty for seeds): the env must match."""
-    path = Path(path)
-    if path.suffix not in (".pt", ".pth"):
-        return ()
-    payload = _read_checkpoint(path)
-    return tuple(float(x) for x in payload.get("env", {}).get("wave_scales", ())) if payload.get("kind") == "gaitspan" else ()
-
-
 def _read_checkpoint(path: Path) -> dict:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=False)
@@ -61,6 +52,7 @@ def load_policy(path: str | Path, env) -> Callable[[torch.Tensor], torch.Tensor]
     else:
         raise PolicyLoadError(f"{path}: unknown policy format (expected .onnx or a GaitSpan .pt checkpoint)")
     policy.check_robot(env.spec.joint_names, env.spec.name)
+    env.set_wave_scales(tuple(getattr(policy, "wave_scales", ())))  # GaitSpan policies observe their phase block
     if policy.obs_dim != env.num_obs:
         raise ObservationSizeError(
             f"{path.name} expects observations of size {policy.obs_dim}, but robot {env.spec.name} "

@@ -52,6 +52,9 @@ class Grow:
     hslip_levels: tuple[Literal["global", "upper", "lower"], ...] = ("global", "upper", "lower")
     anchor: AnchorConfig = field(default_factory=AnchorConfig)  # set a weight to 0 to switch a term off
     residual_log_std_init: float = -4.0  # small first exploration around the seed waves (std 0.02 pre-tanh)
+    # |a_res| bound, raw action units (x0.25 rad). With the full +-4 box, ~600 updates drove the G1 from no
+    # falls to falling within 0.8 s (measured); GaitWave carries the rhythm, the residual corrects it.
+    residual_range: float = 1.0
     randomization: bool = True
     resume: bool = False
     checkpoint_minutes: float = 5.0
@@ -65,6 +68,7 @@ class Grow:
         actor_cfg = GaitSpanActorConfig(
             variant="vanilla" if self.ablation in ("vanilla", "hslip_only") else "gaitspan",
             residual_hidden_dims=agent_cfg.actor_hidden_dims, residual_log_std_init=self.residual_log_std_init,
+            residual_range=self.residual_range,
         )
         env = LocomotionEnv(grow_env_config(self, actor_cfg.wave_scales))
         seed = load_seed(self.seed, env)
