@@ -1,6 +1,7 @@
 """Training throughput: env steps/s, updates/s and where the wall-clock goes (env / act / update / other).
 
     python benchmarks/train_throughput.py --env toy --preset cpu --num-envs 64 --steps 200
+    python benchmarks/train_throughput.py --env g1_23dof --preset cpu --num-envs 128 --steps 60 --threads 1
     python benchmarks/train_throughput.py --env toy --preset paper --num-envs 4096 --device cuda
 
 Uses the runner's own timers (CUDA: synchronised around each phase so the shares are exact).
@@ -28,7 +29,16 @@ def make_env(name: str, num_envs: int, device: str):
         from toy_envs import PointMassReach
 
         return PointMassReach(num_envs, device=device)
-    raise SystemExit(f"unknown env {name!r} (available: toy)")
+    from gaitspan.robots import ROBOTS
+
+    if name in ROBOTS:  # the seed-training env of that robot: walking objective, randomisation on
+        from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
+        from gaitspan.rewards.task import TaskRewardConfig
+
+        backend = "cpu" if device == "cpu" else "warp"
+        return LocomotionEnv(EnvConfig(robot=name, num_envs=num_envs, backend=backend,
+                                       device=None if device == "cpu" else device, rewards=TaskRewardConfig.walking()))
+    raise SystemExit(f"unknown env {name!r} (available: toy, {', '.join(ROBOTS)})")
 
 
 def main() -> None:
@@ -61,8 +71,9 @@ def main() -> None:
     print(f"updates/s     {runner.num_updates / loop:10.1f}   (critic gradient steps, batch {cfg.batch_size}"
           f"{' x2 mirrored' if runner.agent.symmetry else ''})")
     print(f"loop {loop:.2f}s of {wall:.2f}s wall (rest: setup, reset, final checkpoint)")
+    labels = {"env": "physics + env", "act": "inference", "update": "learning", "hook": "hook", "other": "other"}
     for name, share in runner.timer_shares().items():
-        print(f"  {name:7s} {100 * share:5.1f}%  {runner.timers[name]:8.3f}s")
+        print(f"  {labels.get(name, name):14s} {100 * share:5.1f}%  {runner.timers[name]:8.3f}s")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from gaitspan.assets import find_asset
-from gaitspan.cli_eval import main
+from gaitspan.cli import main
 from gaitspan.eval.metrics import Rollout
 from gaitspan.eval.ramp import RampConfig, RampResult, RampSyntaxError, parse_ramp, ramp_band_metrics, ramp_env, run_ramp
 from gaitspan.eval.report import ReportConfig, write_report
@@ -152,7 +152,7 @@ def test_low_friction_and_pushes_hold_with_randomization_on_or_off():
 class WithCoefficients(torch.nn.Module):
     """The released seed plus a GaitSpan-like coefficient field, to exercise the heatmap section."""
 
-    wave_scales = (1.0, 1.25, 1.5, 2.0)
+    rhythm_scales = (1.0, 1.25, 1.5, 2.0)  # heatmap labels only: its observation is the seed's
 
     def __init__(self, seed):
         super().__init__()

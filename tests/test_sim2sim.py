@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from gaitspan.assets import find_asset
-from gaitspan.cli_eval import main
+from gaitspan.cli import main
 from gaitspan.eval.sim2sim import (
     SimVariant, UnknownSimVariantError, format_side_by_side, get_variant, substeps_for, variant_model,
 )

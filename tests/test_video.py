@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from gaitspan.assets import find_asset
-from gaitspan.cli_eval import main
+from gaitspan.cli import main
 from gaitspan.eval.video import RenderUnavailableError, ensure_headless_gl, overlay_text
 
 

@@ -57,7 +57,8 @@ def _grow():
 def _evaluation() -> dict:
     from gaitspan import cli_eval
 
-    return {"eval": cli_eval.Eval, "report": cli_eval.Report, "play": cli_eval.Play, "export": cli_eval.Export}
+    return {"eval": cli_eval.Eval, "report": cli_eval.Report, "play": cli_eval.Play, "export": cli_eval.Export,
+            "curve": cli_eval.Curve}
 
 
 SUBCOMMANDS = {

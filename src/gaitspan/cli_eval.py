@@ -219,3 +219,48 @@ class Export:
         path = export_policy(self.policy, self.robot, self.out)
         print(f"wrote {path}")
         return 0
+
+
+@dataclass
+class Curve:
+    """Learning curves of a training run from its TensorBoard logs (against wall-clock), as PNG/PDF + CSV."""
+
+    log_dir: Path  # the training run's folder (its TensorBoard event files)
+    tags: tuple[str, ...] = ("episode/tracking_error_xy", "episode/episode_length_s", "rollout/episode_return")
+    out: Path | None = None  # default: <log_dir>/curves
+
+    def run(self) -> int:
+        import csv
+        import glob
+
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        from gaitspan.eval.figures import plot_learning_curve
+
+        out = self.out or self.log_dir / "curves"
+        out.mkdir(parents=True, exist_ok=True)
+        series: dict[str, list[tuple[float, int, float]]] = {t: [] for t in self.tags}
+        files = sorted(glob.glob(str(self.log_dir / "events.out.tfevents.*")))
+        if not files:
+            print(f"error: no TensorBoard event files in {self.log_dir}", file=sys.stderr)
+            return 2
+        for f in files:  # a resumed run writes one file per call; the x axis includes pauses between calls
+            acc = EventAccumulator(f)
+            acc.Reload()
+            for tag in self.tags:
+                if tag in acc.Tags()["scalars"]:
+                    series[tag] += [(e.wall_time, e.step, e.value) for e in acc.Scalars(tag)]
+        start = min((v[0][0] for v in series.values() if v), default=0.0)
+        with open(out / "curves.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["tag", "wall_s", "step", "value"])
+            for tag, values in series.items():
+                for wall, step, value in values:
+                    writer.writerow([tag, f"{wall - start:.1f}", step, value])
+        for tag, values in series.items():
+            if values:
+                x = [(w - start) / 60 for w, _, _ in values]
+                plot_learning_curve(x, [v for _, _, v in values], "wall-clock (min)", tag, out / tag.replace("/", "_"))
+                print(f"{tag}: {len(values)} points, last {values[-1][2]:.3f} at step {values[-1][1]}")
+        print(f"wrote {out}")
+        return 0

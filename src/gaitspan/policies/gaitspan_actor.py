@@ -60,6 +60,16 @@ class GaitSpanActorConfig:
         if not self.scales or self.scales[0] != 1.0:
             raise ValueError(f"scales must start with 1.0 (the seed's own rhythm), got {self.scales}")
 
+    @torch.no_grad()
+    def coefficient_field(self, speeds: torch.Tensor) -> torch.Tensor:
+        """(S, K) blend weights of the waves against commanded forward speed, at the mean state (normalised
+        state features 0): the coefficient heatmap. The vanilla variant has one wave at weight 1."""
+        memory = self.actor.memory
+        if memory is None:
+            return torch.ones(len(speeds), 1)
+        alpha = memory.field(speeds.float(), torch.zeros(1, memory.state_dim))
+        return alpha / alpha.sum(-1, keepdim=True).clamp(min=0.1)
+
     @property
     def wave_scales(self) -> tuple[float, ...]:
         """The scales the env must encode in its wave_phase block (none for vanilla)."""
@@ -256,6 +266,16 @@ class GaitSpanPolicy(nn.Module):
     @property
     def metadata(self):
         return self.actor.seed.metadata
+
+    @torch.no_grad()
+    def coefficient_field(self, speeds: torch.Tensor) -> torch.Tensor:
+        """(S, K) blend weights of the waves against commanded forward speed, at the mean state (normalised
+        state features 0): the coefficient heatmap. The vanilla variant has one wave at weight 1."""
+        memory = self.actor.memory
+        if memory is None:
+            return torch.ones(len(speeds), 1)
+        alpha = memory.field(speeds.float(), torch.zeros(1, memory.state_dim))
+        return alpha / alpha.sum(-1, keepdim=True).clamp(min=0.1)
 
     @property
     def wave_scales(self) -> tuple[float, ...]:
