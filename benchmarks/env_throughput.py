@@ -17,7 +17,6 @@ import time
 
 import mujoco
 import mujoco.batch
-import numpy as np
 import torch
 
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv

@@ -7,13 +7,16 @@ import json
 import numpy as np
 import onnx
 import onnxruntime as ort
-import pytest
 import torch
 
 from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
-from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
+from gaitspan.policies.gaitspan_actor import (
+    GaitSpanActor,
+    GaitSpanActorConfig,
+    gaitspan_payload,
+)
 from gaitspan.policies.loading import load_policy
 from gaitspan.policies.seed import MLPSpec, SeedPolicy, save_seed_checkpoint
 

@@ -7,7 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from torch.distributions import AffineTransform, Normal, TanhTransform, TransformedDistribution
+from torch.distributions import (
+    AffineTransform,
+    Normal,
+    TanhTransform,
+    TransformedDistribution,
+)
+from toy_envs import PointMassReach, evaluate_return
 
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig, fastsac_preset
 from gaitspan.algos.networks import GaussianActor, polyak_update, project_categorical
@@ -15,7 +21,6 @@ from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
 from gaitspan.algos.symmetry import SymmetryAugmenter
 from gaitspan.train.runner import RunConfig, Runner
-from toy_envs import PointMassReach, evaluate_return
 
 SUPPORT = torch.linspace(-20.0, 20.0, 101)  # paper support: atoms 0.4 apart, atom 50 is 0
 

@@ -9,7 +9,12 @@ import pytest
 import torch
 
 from gaitspan.assets import MissingAssetError, find_asset
-from gaitspan.envs.gait import GaitClock
+from gaitspan.envs.gait import (
+    GaitClock,
+    mirror_wave_phase_features,
+    scaled_phases,
+    wave_phase_features,
+)
 from gaitspan.envs.math import wrap_to_pi
 from gaitspan.policies.gaitspan_actor import (
     GaitSpanActor,
@@ -17,13 +22,7 @@ from gaitspan.policies.gaitspan_actor import (
     gaitspan_payload,
     load_gaitspan_policy,
 )
-from gaitspan.policies.gaitwave import (
-    CoefficientMemory,
-    MemoryConfig,
-    mirror_wave_phase_features,
-    scaled_phases,
-    wave_phase_features,
-)
+from gaitspan.policies.gaitwave import CoefficientMemory, MemoryConfig
 from gaitspan.policies.seed import MLPSpec, ObsLayout, SeedPolicy, save_seed_checkpoint
 
 SCALES = (1.0, 1.25, 1.5, 2.0)

@@ -17,12 +17,25 @@ import torch
 from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.eval.metrics import Rollout
-from gaitspan.eval.ramp import RampConfig, RampResult, RampSyntaxError, parse_ramp, ramp_band_metrics, ramp_env, run_ramp
-from gaitspan.eval.report import ReportConfig, write_report
-from gaitspan.eval.terrain import (
-    Terrain, TerrainSyntaxError, parse_terrain, terrain_env, terrain_model, terrain_randomization,
+from gaitspan.eval.ramp import (
+    RampConfig,
+    RampResult,
+    RampSyntaxError,
+    parse_ramp,
+    ramp_band_metrics,
+    ramp_env,
+    run_ramp,
 )
+from gaitspan.eval.report import ReportConfig, write_report
 from gaitspan.eval.sweep import SweepConfig
+from gaitspan.eval.terrain import (
+    Terrain,
+    TerrainSyntaxError,
+    parse_terrain,
+    terrain_env,
+    terrain_model,
+    terrain_randomization,
+)
 from gaitspan.policies.loading import load_policy
 from gaitspan.robots import get_robot
 

@@ -9,9 +9,26 @@ import numpy as np
 import pytest
 
 from gaitspan.assets import MissingAssetError, find_asset
-from gaitspan.robots import ROBOTS, UnknownRobotError, build_model, get_robot, model_summary, robots_table
-from gaitspan.robots.configs import G1_29_ARMATURE, T1_HAND_JOINTS, holosoma_pd_gains, pose_table_row
-from gaitspan.robots.model import home_qpos, joint_dof_indices, joint_qpos_indices, rough_heights
+from gaitspan.robots import (
+    ROBOTS,
+    UnknownRobotError,
+    build_model,
+    get_robot,
+    model_summary,
+    robots_table,
+)
+from gaitspan.robots.configs import (
+    G1_29_ARMATURE,
+    T1_HAND_JOINTS,
+    holosoma_pd_gains,
+    pose_table_row,
+)
+from gaitspan.robots.model import (
+    home_qpos,
+    joint_dof_indices,
+    joint_qpos_indices,
+    rough_heights,
+)
 
 EXPECTED_DOF = {"g1_23dof": 23, "g1_29dof": 29, "t1_23dof": 23, "t1_29dof": 29, "k1_22dof": 22}
 

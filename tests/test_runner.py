@@ -6,12 +6,17 @@ import dataclasses
 
 import pytest
 import torch
+from toy_envs import PointMassReach
 
 import gaitspan.train.checkpoint as checkpoint_module
 from gaitspan.algos.fastsac import fastsac_preset
 from gaitspan.train.checkpoint import load_checkpoint, save_checkpoint
-from gaitspan.train.runner import CHECKPOINT_NAME, NAN_CHECKPOINT_NAME, RunConfig, Runner
-from toy_envs import PointMassReach
+from gaitspan.train.runner import (
+    CHECKPOINT_NAME,
+    NAN_CHECKPOINT_NAME,
+    RunConfig,
+    Runner,
+)
 
 NUM_ENVS = 16
 

@@ -12,7 +12,12 @@ import torch
 from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.eval.sim2sim import (
-    SimVariant, UnknownSimVariantError, format_side_by_side, get_variant, substeps_for, variant_model,
+    SimVariant,
+    UnknownSimVariantError,
+    format_side_by_side,
+    get_variant,
+    substeps_for,
+    variant_model,
 )
 from gaitspan.eval.sweep import SweepConfig, sweep_env
 
@@ -78,7 +83,9 @@ def test_unknown_variant_is_one_line(capsys):
 
 
 def test_side_by_side_table_has_a_block_per_variant():
-    m = lambda v: {"mean_forward_velocity": v, "tracking_error": 0.5 - v, "fall_rate": 0.0, "mean_power": 50.0}
+    def m(v):
+        return {"mean_forward_velocity": v, "tracking_error": 0.5 - v, "fall_rate": 0.0, "mean_power": 50.0}
+
     text = format_side_by_side({"rl-ready": {0.5: m(0.4), 1.0: m(0.7)}, "official": {0.5: m(0.42)}})
     lines = text.splitlines()
     assert "rl-ready" in lines[0] and "official" in lines[0]

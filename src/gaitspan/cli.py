@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
-import shlex
 import sys
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal
 
 import tyro

@@ -3,13 +3,11 @@
 
 from __future__ import annotations
 
-import dataclasses
 import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
-
 
 # Literal copies of eval.sim2sim.DEFAULT_VARIANTS / eval.terrain.DEFAULT_TERRAINS, so parsing the command
 # line imports no simulator (tests/test_report.py checks they agree).
@@ -38,7 +36,13 @@ class Sweep:
     out: Path = Path("out/eval")
 
     def run(self) -> int:
-        from gaitspan.eval.sweep import SweepConfig, format_table, run_sweep, sweep_env, write_metrics
+        from gaitspan.eval.sweep import (
+            SweepConfig,
+            format_table,
+            run_sweep,
+            sweep_env,
+            write_metrics,
+        )
         from gaitspan.policies.loading import load_policy, parse_policy_args
 
         cfg = SweepConfig(
@@ -80,7 +84,11 @@ class Eval(Sweep):
         from gaitspan.eval.ramp import RampConfig, ramp_band_metrics, run_ramp
         from gaitspan.eval.sim2sim import format_side_by_side, get_variant, run_sim2sim
         from gaitspan.eval.sweep import SweepConfig, sweep_env
-        from gaitspan.eval.terrain import format_terrain_table, parse_terrain, run_terrain_table
+        from gaitspan.eval.terrain import (
+            format_terrain_table,
+            parse_terrain,
+            run_terrain_table,
+        )
         from gaitspan.policies.loading import load_policy, parse_policy_args
 
         for v in self.sim_variants if self.sim2sim else ():
@@ -233,7 +241,9 @@ class Curve:
         import csv
         import glob
 
-        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+        from tensorboard.backend.event_processing.event_accumulator import (
+            EventAccumulator,
+        )
 
         from gaitspan.eval.figures import plot_learning_curve
 

@@ -16,7 +16,12 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from gaitspan.algos.networks import DistributionalCritic, GaussianActor, polyak_update, project_categorical
+from gaitspan.algos.networks import (
+    DistributionalCritic,
+    GaussianActor,
+    polyak_update,
+    project_categorical,
+)
 from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
 from gaitspan.algos.symmetry import SymmetryAugmenter

@@ -8,15 +8,24 @@ import mujoco
 import torch
 
 from gaitspan.envs.commands import CommandConfig, sample_commands
-from gaitspan.envs.gait import GaitClock, mirror_wave_phase_features, scaled_phases, wave_phase_features
+from gaitspan.envs.gait import (
+    GaitClock,
+    mirror_wave_phase_features,
+    scaled_phases,
+    wave_phase_features,
+)
 from gaitspan.envs.math import quat_rotate_inverse
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.envs.randomization import (
-    EnvRandomization, RandomizationConfig, sample_physics, sample_push, sample_reset_joints,
+    EnvRandomization,
+    RandomizationConfig,
+    sample_physics,
+    sample_push,
+    sample_reset_joints,
 )
-from gaitspan.robots import RobotSpec, build_model, get_robot
 from gaitspan.rewards.state import RewardState, leg_lengths
 from gaitspan.rewards.task import TaskRewardConfig, compute_reward
+from gaitspan.robots import RobotSpec, build_model, get_robot
 
 GRAVITY = (0.0, 0.0, -1.0)
 

@@ -16,6 +16,7 @@ import torch
 
 from gaitspan.errors import ObservationSizeError
 
+
 @dataclass(frozen=True)
 class ObsTerm:
     name: str

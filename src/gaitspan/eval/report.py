@@ -21,7 +21,14 @@ from matplotlib.figure import Figure
 from gaitspan.eval import figures
 from gaitspan.eval.ramp import RampConfig, RampResult, ramp_band_metrics, run_ramp
 from gaitspan.eval.sim2sim import VARIANTS, run_sim2sim
-from gaitspan.eval.sweep import IN_DISTRIBUTION_MAX, TABLE_COLUMNS, SweepConfig, run_sweep, sweep_env, write_metrics
+from gaitspan.eval.sweep import (
+    IN_DISTRIBUTION_MAX,
+    TABLE_COLUMNS,
+    SweepConfig,
+    run_sweep,
+    sweep_env,
+    write_metrics,
+)
 from gaitspan.eval.terrain import DEFAULT_TERRAINS, parse_terrain, run_terrain_table
 
 SPEED_FIGURES = ("tracking_error", "mean_flight_time", "mean_power", "mean_forward_velocity", "fall_rate")

@@ -26,11 +26,11 @@ import numpy as np
 import torch
 
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
-from gaitspan.errors import GaitSpanError
 from gaitspan.envs.randomization import RandomizationConfig
+from gaitspan.errors import GaitSpanError
 from gaitspan.eval.sweep import SweepConfig, run_sweep, sweep_env
 from gaitspan.robots import RobotSpec, build_spec, get_robot
-from gaitspan.robots.model import FLOOR, HOME_KEY, check_layout, home_qpos, rough_heights
+from gaitspan.robots.model import FLOOR, compile_with_home, rough_heights
 
 KINDS = ("flat", "rough", "slope", "friction", "push")
 DEFAULT_TERRAINS = ("flat", "rough:0.02", "rough:0.04", "rough:0.06", "slope:5", "slope:10", "friction:0.3", "push:0.6")
@@ -109,16 +109,6 @@ def terrain_spec(
     elif terrain.kind == "slope":
         _make_slope(mjs, terrain.value)
     return mjs
-
-
-def compile_with_home(mjs: mujoco.MjSpec, spec: RobotSpec) -> mujoco.MjModel:
-    """Compile an edited build_spec result and fill its home key, as build_model does."""
-    model = mjs.compile()
-    check_layout(model, spec)
-    key = model.key(HOME_KEY)
-    key.qpos[:] = home_qpos(model, spec)
-    key.ctrl[:] = spec.default_pose
-    return model
 
 
 def set_friction(model: mujoco.MjModel, mu: float) -> None:

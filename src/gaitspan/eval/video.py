@@ -21,7 +21,12 @@ import torch
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.eval.ramp import RampConfig, RampResult, ramp_env, run_ramp
 from gaitspan.eval.terrain import (
-    Terrain, compile_with_home, floor_friction, set_friction, terrain_randomization, terrain_spec,
+    Terrain,
+    compile_with_home,
+    floor_friction,
+    set_friction,
+    terrain_randomization,
+    terrain_spec,
 )
 from gaitspan.robots import get_robot
 from gaitspan.robots.model import FLOOR

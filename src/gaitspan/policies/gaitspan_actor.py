@@ -28,9 +28,10 @@ import torch
 from torch import nn
 
 from gaitspan.algos.networks import GaussianActor
+from gaitspan.envs.gait import split_wave_phase_features
 from gaitspan.envs.observations import ObsLayout, ObsTerm
 from gaitspan.errors import ObservationSizeError
-from gaitspan.policies.gaitwave import DEFAULT_SCALES, CoefficientMemory, MemoryConfig, split_wave_phase_features
+from gaitspan.policies.gaitwave import DEFAULT_SCALES, CoefficientMemory, MemoryConfig
 from gaitspan.policies.seed import FrozenMLP, SeedPolicy, export_onnx
 
 PAYLOAD_FORMAT = "gaitspan-policy-v1"
@@ -59,16 +60,6 @@ class GaitSpanActorConfig:
             raise ValueError(f"unknown GaitSpan variant {self.variant!r} (choose from {', '.join(VARIANTS)})")
         if not self.scales or self.scales[0] != 1.0:
             raise ValueError(f"scales must start with 1.0 (the seed's own rhythm), got {self.scales}")
-
-    @torch.no_grad()
-    def coefficient_field(self, speeds: torch.Tensor) -> torch.Tensor:
-        """(S, K) blend weights of the waves against commanded forward speed, at the mean state (normalised
-        state features 0): the coefficient heatmap. The vanilla variant has one wave at weight 1."""
-        memory = self.actor.memory
-        if memory is None:
-            return torch.ones(len(speeds), 1)
-        alpha = memory.field(speeds.float(), torch.zeros(1, memory.state_dim))
-        return alpha / alpha.sum(-1, keepdim=True).clamp(min=0.1)
 
     @property
     def wave_scales(self) -> tuple[float, ...]:

@@ -21,16 +21,11 @@ at start: alpha = sum_L omega_L alpha_L.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
-
-from gaitspan.envs.gait import (  # the env owns the phase accumulators; re-exported for the actor's users
-    mirror_wave_phase_features, scaled_phases, split_wave_phase_features, wave_phase_features,
-)
 
 DEFAULT_SCALES = (1.0, 1.25, 1.5, 2.0)
 DEFAULT_BETA = (1.0, 0.25, 0.10, 0.05)

@@ -6,7 +6,13 @@
 * ``anchor``: self-anchored regularization (subtracted with lambda_SA) and phase prototypes.
 """
 
-from gaitspan.rewards.anchor import AnchorConfig, AnchorInputs, PhasePrototypes, as_reward_terms, self_anchored_loss
+from gaitspan.rewards.anchor import (
+    AnchorConfig,
+    AnchorInputs,
+    PhasePrototypes,
+    as_reward_terms,
+    self_anchored_loss,
+)
 from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate, hslip_reward, hslip_terms
 from gaitspan.rewards.state import LEG_LEVELS, RewardState, leg_lengths
 from gaitspan.rewards.task import TASK_TERMS, TaskRewardConfig, compute_reward

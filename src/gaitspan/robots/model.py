@@ -327,6 +327,11 @@ def build_model(
         terrain_seed=terrain_seed,
         integrator=integrator,
     )
+    return compile_with_home(mjs, spec)
+
+
+def compile_with_home(mjs: mujoco.MjSpec, spec: RobotSpec) -> mujoco.MjModel:
+    """Compile an edited `build_spec` result, check its layout and fill its home keyframe."""
     model = mjs.compile()
     check_layout(model, spec)
     key = model.key(HOME_KEY)

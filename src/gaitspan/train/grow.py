@@ -10,9 +10,6 @@ memory's parameters directly and is the actor's auxiliary loss.
 from __future__ import annotations
 
 import dataclasses
-import json
-import shlex
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -22,13 +19,23 @@ import torch
 from gaitspan.algos.fastsac import fastsac_preset
 from gaitspan.envs.commands import CommandConfig
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
-from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
+from gaitspan.policies.gaitspan_actor import (
+    GaitSpanActor,
+    GaitSpanActorConfig,
+    gaitspan_payload,
+)
 from gaitspan.policies.seed import SeedPolicy
-from gaitspan.rewards.anchor import AnchorConfig, AnchorInputs, PhasePrototypes, self_anchored_loss, self_similarity_features
+from gaitspan.rewards.anchor import (
+    AnchorConfig,
+    AnchorInputs,
+    PhasePrototypes,
+    self_anchored_loss,
+    self_similarity_features,
+)
 from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate
 from gaitspan.rewards.task import TaskRewardConfig
 from gaitspan.train import distributed as ddp
-from gaitspan.train.runner import RunConfig, Runner
+from gaitspan.train.runner import RunConfig, Runner, write_run_config
 
 ABLATIONS = ("full", "vanilla", "gaitwave_only", "hslip_only")
 
@@ -83,12 +90,8 @@ class Grow:
                       checkpoint_every_minutes=self.checkpoint_minutes),
             self.out, actor=actor, hook=hook,
         )
-        if ddp.is_main():
-            (self.out / "config.json").write_text(json.dumps({
-                "command": "gaitspan " + shlex.join(sys.argv[1:]), "grow": dataclasses.asdict(self),
-                "env": dataclasses.asdict(env.cfg), "fastsac": dataclasses.asdict(runner.agent_cfg),
-                "actor": actor_cfg.to_dict(),
-            }, indent=2, default=str))
+        write_run_config(self.out, grow=dataclasses.asdict(self), env=dataclasses.asdict(env.cfg),
+                         fastsac=dataclasses.asdict(runner.agent_cfg), actor=actor_cfg.to_dict())
         result = runner.learn()
         if result.status == "nan":
             return 1

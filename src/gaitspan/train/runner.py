@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import math
+import shlex
+import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -20,7 +23,13 @@ from tqdm import tqdm
 
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig
 from gaitspan.train import distributed as ddp
-from gaitspan.train.checkpoint import load_checkpoint, rng_state, save_checkpoint, seed_everything, set_rng_state
+from gaitspan.train.checkpoint import (
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    seed_everything,
+    set_rng_state,
+)
 
 CHECKPOINT_NAME = "last.pt"
 NAN_CHECKPOINT_NAME = "nan_guard.pt"
@@ -206,7 +215,9 @@ class Runner:
     # ---------------------------------------------------------------- loop
     def learn(self) -> RunResult:
         env, agent, cfg = self.env, self.agent, self.run_cfg
-        from torch.utils.tensorboard import SummaryWriter  # lazy: importing tensorboard is slow
+        from torch.utils.tensorboard import (
+            SummaryWriter,  # lazy: importing tensorboard is slow
+        )
 
         writer = (SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
                   if ddp.is_main() else _NullWriter())
@@ -322,6 +333,13 @@ class Runner:
             bar.update(self.global_step - bar.n)
         else:
             bar.update(max(0, int(time.perf_counter() - start) - bar.n))
+
+
+def write_run_config(log_dir: Path, **sections) -> None:
+    """``<log_dir>/config.json``: the exact command line and every config of the run (rank 0 only)."""
+    if ddp.is_main():
+        payload = {"command": "gaitspan " + shlex.join(sys.argv[1:]), **sections}
+        (Path(log_dir) / "config.json").write_text(json.dumps(payload, indent=2, default=str))
 
 
 class _NullWriter:

@@ -7,9 +7,6 @@ project seed is loaded and grown exactly like `fastsac_g1_29dof.onnx`.
 from __future__ import annotations
 
 import dataclasses
-import json
-import shlex
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -23,7 +20,7 @@ from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
 from gaitspan.policies.seed import MLPSpec, SeedPolicy, save_seed_checkpoint
 from gaitspan.rewards.task import TaskRewardConfig
 from gaitspan.train import distributed as ddp
-from gaitspan.train.runner import RunConfig, Runner
+from gaitspan.train.runner import RunConfig, Runner, write_run_config
 
 
 @dataclass
@@ -56,11 +53,8 @@ class TrainSeed:
                       checkpoint_every_minutes=self.checkpoint_minutes),
             self.out,
         )
-        if ddp.is_main():
-            (self.out / "config.json").write_text(json.dumps({
-                "command": "gaitspan " + shlex.join(sys.argv[1:]), "train_seed": dataclasses.asdict(self),
-                "env": dataclasses.asdict(env.cfg), "fastsac": dataclasses.asdict(runner.agent_cfg),
-            }, indent=2, default=str))
+        write_run_config(self.out, train_seed=dataclasses.asdict(self), env=dataclasses.asdict(env.cfg),
+                         fastsac=dataclasses.asdict(runner.agent_cfg))
         result = runner.learn()
         if result.status == "nan":
             return 1
