@@ -277,3 +277,18 @@ def test_actor_asking_for_raw_obs_gets_them():
     obs = torch.full((2, 3), 7.0)
     agent.act(obs)
     torch.testing.assert_close(seen[-1], obs)
+
+
+def test_actor_warmup_updates_only_the_critic():
+    cfg = dataclasses.replace(tiny_cfg(), actor_warmup_updates=4, policy_frequency=1)
+    agent = FastSAC(3, 4, 2, cfg)
+    actor_before = [p.clone() for p in agent.actor.parameters()]
+    critic_before = [p.clone() for p in agent.critic.parameters()]
+    batch = TransitionBatch(torch.randn(32, 3), torch.randn(32, 4), torch.rand(32, 2) * 2 - 1, torch.randn(32),
+                            torch.zeros(32), torch.randn(32, 3), torch.randn(32, 4))
+    for _ in range(4):
+        agent.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(actor_before, agent.actor.parameters()))
+    assert not all(torch.equal(a, b) for a, b in zip(critic_before, agent.critic.parameters()))
+    agent.update(batch)  # the fifth critic step is past the warm-up: the actor moves
+    assert not all(torch.equal(a, b) for a, b in zip(actor_before, agent.actor.parameters()))

@@ -51,6 +51,9 @@ class FastSACConfig:
     batch_size: int = 8192  # transitions per gradient step, before symmetry doubling
     num_updates_per_step: int = 8  # critic gradient steps per vectorised env step
     policy_frequency: int = 4  # one actor (and nothing else) step every this many critic steps
+    # Critic steps before the first actor/alpha step. 0 from scratch; when the actor starts from a working
+    # policy (GaitSpan's seed waves), a random critic would steer it away from walking before it knows better.
+    actor_warmup_updates: int = 0
     gamma: float = 0.97
     tau: float = 0.125  # Polyak factor of the target critics, applied after every critic step
     # entropy
@@ -273,11 +276,12 @@ class FastSAC:
         polyak_update(self.target_critic.parameters(), self.critic.parameters(), cfg.tau)
 
         alpha_loss = -(self.log_alpha.exp() * (next_log_prob.detach() + self.target_entropy)).mean()
-        if cfg.autotune_alpha:
+        warm = self.num_critic_updates >= cfg.actor_warmup_updates
+        if cfg.autotune_alpha and warm:
             self._step(self.alpha_optimizer, alpha_loss, [self.log_alpha])
 
         self.num_critic_updates += 1
-        if self.num_critic_updates % cfg.policy_frequency == 0:
+        if warm and self.num_critic_updates % cfg.policy_frequency == 0:
             with self._autocast():
                 actor_loss, entropy = self._actor_loss_fn(obs, priv_obs, self.log_alpha.detach().exp())
             self._step(self.actor_optimizer, actor_loss, self.actor.parameters())
