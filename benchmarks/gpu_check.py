@@ -20,6 +20,8 @@ import json
 import math
 import os
 import platform
+import subprocess
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -124,6 +126,22 @@ def parity(device: str, model, spec, steps: int = 50, substeps: int = 4) -> dict
             "tolerances_in_test": {"base_height_m": 1e-3, "joint_rad": 5e-3}}  # fmt: skip
 
 
+def short_training(a, out_dir: Path) -> dict:
+    """A short `paper`-preset seed training on the Warp backend; its learning curve as CSV (via `gaitspan curve`)."""
+    run = out_dir / "train_paper"
+    cmd = [sys.executable, "-m", "gaitspan", "train-seed", "--robot", a.robot, "--preset", "paper",
+           "--backend", "warp", "--device", a.device, "--envs", str(a.train_envs), "--seconds", str(a.train_seconds),
+           "--checkpoint-minutes", "1", "--out", str(run)]
+    t = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    result = {"command": " ".join(cmd), "returncode": done.returncode, "wall_s": round(time.perf_counter() - t, 1),
+              "log_tail": (done.stdout + done.stderr)[-3000:]}
+    if done.returncode == 0:
+        subprocess.run([sys.executable, "-m", "gaitspan", "curve", "--log-dir", str(run)], capture_output=True)
+        result["curves_csv"] = str(run / "curves" / "curves.csv")
+    return result
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default="cuda", help="Warp device: cuda, cuda:0, cpu")
@@ -135,6 +153,8 @@ def main() -> None:
     p.add_argument("--cpu-threads", type=int, default=0, help="CPU backend threads; 0 = all cores")
     p.add_argument("--skip-env", action="store_true", help="raw physics only")
     p.add_argument("--skip-parity", action="store_true")
+    p.add_argument("--train-seconds", type=float, default=120.0, help="short paper-preset training; 0 skips it")
+    p.add_argument("--train-envs", type=int, default=4096)
     p.add_argument("--out", default=os.environ.get("OUT", "out/gpu_check"), help="folder for gpu_check.json")
     a = p.parse_args()
     out_dir = Path(a.out)
@@ -180,7 +200,10 @@ def main() -> None:
         for n in a.worlds:
             report["env"].append(env_rate("warp", n, a.steps, a.robot))
             save(f"env warp {n}")
-    for key in ("cpu", "warp_over_cpu_best", "parity"):
+    if a.train_seconds > 0:
+        report["training"] = short_training(a, out_dir)
+        save("training")
+    for key in ("cpu", "warp_over_cpu_best", "parity", "training"):
         if key in report:
             print(f"{key}: {report[key]}")
     for r in report["warp"]:

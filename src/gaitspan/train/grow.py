@@ -61,9 +61,11 @@ class Grow:
     residual_log_std_init: float = -4.0  # small first exploration around the seed waves (std 0.02 pre-tanh)
     # |a_res| bound, raw action units (x0.25 rad). With the full +-4 box, ~600 updates drove the G1 from no
     # falls to falling within 0.8 s (measured); GaitWave carries the rhythm, the residual corrects it.
-    residual_range: float = 1.0
+    residual_range: float = 0.5
     # Critic-only updates first (FastSAC actor_warmup_updates): the residual moves once Q knows the seed's worth.
     actor_warmup_updates: int = 2000
+    actor_lr: float = 1e-4  # below the paper's 3e-4: on a CPU-sized replay the critic extrapolates poorly and a
+    # fast actor follows its errors (measured: residual at ~half its range and episodes of ~1.5 s within 200 steps)
     randomization: bool = True
     resume: bool = False
     checkpoint_minutes: float = 5.0
@@ -73,7 +75,9 @@ class Grow:
     def run(self) -> int:
         if self.torch_threads:
             torch.set_num_threads(self.torch_threads)
-        agent_cfg = dataclasses.replace(fastsac_preset(self.preset), actor_warmup_updates=self.actor_warmup_updates)
+        agent_cfg = dataclasses.replace(
+            fastsac_preset(self.preset), actor_warmup_updates=self.actor_warmup_updates, actor_lr=self.actor_lr
+        )
         actor_cfg = GaitSpanActorConfig(
             variant="vanilla" if self.ablation in ("vanilla", "hslip_only") else "gaitspan",
             residual_hidden_dims=agent_cfg.actor_hidden_dims, residual_log_std_init=self.residual_log_std_init,
