@@ -1,0 +1,38 @@
+"""End to end: `gaitspan grow` trains the composed actor, the seed stays bit-identical, `gaitspan eval` runs it."""
+
+from __future__ import annotations
+
+import json
+
+import torch
+
+from gaitspan.assets import find_asset
+from gaitspan.cli import main
+from gaitspan.envs.observations import ObsLayout
+from gaitspan.policies.gaitspan_actor import load_gaitspan_policy
+from gaitspan.policies.seed import SeedPolicy
+
+
+def test_grow_then_eval(tmp_path):
+    torch.set_num_threads(1)
+    run = tmp_path / "grow"
+    code = main(["grow", "--robot", "g1_29dof", "--steps", "40", "--seconds", "None", "--envs", "4", "--threads", "1",
+                 "--actor-warmup-updates", "20", "--out", str(run)])
+    assert code == 0 and (run / "policy.pt").exists() and (run / "last.pt").exists()
+    config = json.loads((run / "config.json").read_text())
+    assert config["grow"]["ablation"] == "full" and config["env"]["wave_scales"] == [1.0, 1.25, 1.5, 2.0]
+
+    grown = load_gaitspan_policy(torch.load(run / "policy.pt", weights_only=False))
+    seed = SeedPolicy.from_onnx(find_asset("seeds/holosoma/fastsac_g1_29dof.onnx"),
+                                layout=ObsLayout.for_seed(29, 0.25, 0.05))
+    before, after = seed.state_dict(), grown.actor.seed.state_dict()
+    assert before.keys() == after.keys()
+    assert all(torch.equal(before[k], after[k]) for k in before)  # the frozen seed never moved
+    trained = torch.load(run / "last.pt", weights_only=False)["agent"]
+    assert trained["num_critic_updates"] > 20  # past the warm-up: the actor was updated too
+
+    out = tmp_path / "eval"
+    assert main(["eval", "--robot", "g1_29dof", "--policy", f"grown={run / 'policy.pt'}", "--speeds", "0.5", "2.0",
+                 "--envs", "1", "--seconds", "3", "--warmup", "1", "--threads", "1", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())["policies"]["grown"]
+    assert set(metrics) == {"0.5", "2"}
