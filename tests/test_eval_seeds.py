@@ -60,3 +60,18 @@ def test_missing_asset_is_one_line(tmp_path, monkeypatch, capsys):
     assert main(["eval", "--robot", "k1_22dof", "--policy", __file__, "--seconds", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "GAITSPAN_ASSETS" in err[0] and "gaitspan assets download" in err[0]
+
+
+def test_corrupt_checkpoint_is_one_line(tmp_path, capsys):
+    bad = tmp_path / "policy.pt"
+    bad.write_bytes(b"\x80\x02 this is not a checkpoint")
+    assert main(["eval", "--robot", "g1_29dof", "--policy", str(bad), "--seconds", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "policy.pt" in err[0]
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "last.pt").write_bytes(b"garbage")
+    assert main(["train-seed", "--robot", "g1_29dof", "--steps", "1", "--seconds", "None", "--envs", "2",
+                 "--threads", "1", "--resume", "--out", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "last.pt" in err[0] and "--resume" in err[0]

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gaitspan.errors import GaitSpanError
+
 
 def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
     """Write `state` with torch.save to a temporary file in the same folder, then os.replace it onto `path`.
@@ -30,9 +32,21 @@ def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
     return path
 
 
+class CorruptCheckpointError(GaitSpanError, ValueError):
+    """A checkpoint file that cannot be read back (truncated, overwritten, not a checkpoint)."""
+
+
 def load_checkpoint(path: str | os.PathLike, map_location: torch.device | str = "cpu") -> dict:
     # weights_only=False: the checkpoint holds configs (dicts) and numpy/python RNG states.
-    return torch.load(path, map_location=map_location, weights_only=False)
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as err:
+        raise CorruptCheckpointError(
+            f"cannot read checkpoint {path} ({type(err).__name__}); start without --resume or use another run folder"
+        ) from None
+    if not isinstance(state, dict):
+        raise CorruptCheckpointError(f"{path} is not a GaitSpan checkpoint")
+    return state
 
 
 def seed_everything(seed: int) -> None:
