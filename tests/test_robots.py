@@ -275,7 +275,9 @@ def test_summary_and_table():
     summary = model_summary(ROBOTS["t1_23dof"])
     assert summary["dof"] == 23 and 30.0 < summary["mass_kg"] < 33.0
     table = robots_table()
-    assert all(name in table for name in EXPECTED_DOF) and len(table.splitlines()) == 2 + len(EXPECTED_DOF)
+    rows = table.split("\n\nkp/kd sources:")[0].splitlines()
+    assert all(name in table for name in EXPECTED_DOF) and len(rows) == 2 + len(EXPECTED_DOF)
+    assert "kp/kd sources:" in table and table.count("ONNX metadata") >= 2  # every embodiment's gains documented
 
 
 @pytest.mark.parametrize(("name", "reference_speed"), [("g1_29dof", 0.74), ("t1_29dof", 0.77)])

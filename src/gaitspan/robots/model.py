@@ -394,4 +394,5 @@ def robots_table(*, assets_root: str | os.PathLike | None = None) -> str:
     lines = [head, "-" * len(head)]
     for r, f in zip(rows, feet):
         lines.append(f"{r['name']:<10} {r['dof']:>3} {r['mass_kg']:>7.1f}  {f:<{width}}  {r['source']}")
+    lines += ["", "kp/kd sources:"] + [f"  {s.name}: {s.gains_source}" for s in ROBOTS.values()]
     return "\n".join(lines)
