@@ -14,7 +14,7 @@ from gaitspan.envs.gait import (
     scaled_phases,
     wave_phase_features,
 )
-from gaitspan.envs.math import quat_rotate_inverse
+from gaitspan.envs.math import projected_gravity, quat_rotate_inverse
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.envs.randomization import (
     EnvRandomization,
@@ -27,7 +27,6 @@ from gaitspan.rewards.state import RewardState, leg_lengths
 from gaitspan.rewards.task import TaskRewardConfig, compute_reward
 from gaitspan.robots import RobotSpec, build_model, get_robot
 
-GRAVITY = (0.0, 0.0, -1.0)
 
 
 @dataclass
@@ -89,11 +88,11 @@ class LocomotionEnv:
         # Host copies drive resets (sampled on the CPU generator); device copies are used every step.
         self.default_pose_host = torch.tensor(self.spec.default_pose, dtype=torch.float64)
         self.default_pose = self.default_pose_host.to(dev, self.sim.qpos.dtype)
+        self.default_pose_f32 = self.default_pose.float()
         self.pose_weights = torch.tensor(self.spec.pose_weights, dtype=f, device=dev)
         self.mirror_perm = torch.tensor(self.spec.mirror_perm, dtype=torch.long, device=dev)
         self.mirror_sign = torch.tensor(self.spec.mirror_sign, dtype=f, device=dev)
         self.rand = EnvRandomization.nominal(n, d).to(dev)
-        self.gravity = torch.tensor(GRAVITY, dtype=self.sim.qpos.dtype, device=dev)
         self.gait = GaitClock(n, self.dt, dev, cfg.gait_period)
         self.command = torch.zeros(n, 3, device=dev)
         self.actions = torch.zeros(n, d, device=dev)  # last raw action (after the +-100 clip)
@@ -124,6 +123,11 @@ class LocomotionEnv:
         self.qpos_idx_dev, self.qvel_idx_dev = self.qpos_idx.to(dev), self.qvel_idx.to(dev)
         self.foot_ids, self.knee_ids = self.foot_ids.to(dev), self.knee_ids.to(dev)
         self.hip_ids, self.contact_adr = self.hip_ids.to(dev), self.contact_adr.to(dev)
+        self._leg_body_ids = torch.cat([self.foot_ids, self.knee_ids, self.hip_ids])
+        names = s.joint_names
+        self._ankle_roll_idx = torch.tensor(
+            [names.index(j) for j in s.ankle_roll_joints if j in names], dtype=torch.long, device=dev
+        )
         self.kp = torch.tensor(s.kp, dtype=torch.float64)
         self.kd = torch.tensor(s.kd, dtype=torch.float64)
         self.default_mass = torch.tensor(m.body_mass)
@@ -155,29 +159,30 @@ class LocomotionEnv:
         return self.sim.qpos[:, 3:7]
 
     def _kinematics(self) -> dict[str, torch.Tensor]:
-        q = self.sim.qpos
+        # one float32 conversion per source array, then views: this runs every step
+        q, v = self.sim.qpos.float(), self.sim.qvel.float()
         quat = q[:, 3:7]
-        xpos, xquat = self.sim.xpos, self.sim.xquat
-        g = self.gravity.expand(self.num_envs, 3)
-        foot_quat = xquat[:, self.foot_ids]
+        legs = self.sim.xpos[:, self._leg_body_ids].float()  # (N, 6, 3): feet, knees, hips
+        frames = torch.cat([quat[:, None], self.sim.xquat[:, self.foot_ids].float()], dim=1)  # root, feet
+        gravity = projected_gravity(frames)  # (N, 3, 3)
         return dict(
-            base_lin_vel=quat_rotate_inverse(quat, self.sim.qvel[:, 0:3]).float(),
-            base_ang_vel=self.sim.qvel[:, 3:6].float(),  # the free joint's angular velocity is in the root frame
-            projected_gravity=quat_rotate_inverse(quat, g).float(),
-            dof_pos=q[:, self.qpos_idx_dev].float(),
-            dof_vel=self.sim.qvel[:, self.qvel_idx_dev].float(),
-            root_pos=q[:, 0:3].float(),
-            root_quat=quat.float(),
-            foot_pos=xpos[:, self.foot_ids].float(),
-            knee_pos=xpos[:, self.knee_ids].float(),
-            hip_pos=xpos[:, self.hip_ids].float(),
-            foot_projected_gravity=quat_rotate_inverse(foot_quat, g[:, None].expand(-1, 2, -1)).float(),
+            base_lin_vel=quat_rotate_inverse(quat, v[:, 0:3]),
+            base_ang_vel=v[:, 3:6],  # the free joint's angular velocity is in the root frame
+            projected_gravity=gravity[:, 0],
+            dof_pos=q[:, self.qpos_idx_dev],
+            dof_vel=v[:, self.qvel_idx_dev],
+            root_pos=q[:, 0:3],
+            root_quat=quat,
+            foot_pos=legs[:, 0:2],
+            knee_pos=legs[:, 2:4],
+            hip_pos=legs[:, 4:6],
+            foot_projected_gravity=gravity[:, 1:3],
         )
 
     def _observations(self, k: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         obs = self.layout.build(
             actions=self.actions, base_ang_vel=k["base_ang_vel"], command=self.command, phase=self.gait.phase,
-            dof_pos_rel=k["dof_pos"] - self.default_pose.float(), dof_vel=k["dof_vel"],
+            dof_pos_rel=k["dof_pos"] - self.default_pose_f32, dof_vel=k["dof_vel"],
             projected_gravity=k["projected_gravity"],
         )
         if self.cfg.wave_scales:
@@ -270,7 +275,7 @@ class LocomotionEnv:
         state = RewardState(
             base_lin_vel=k["base_lin_vel"], base_ang_vel=k["base_ang_vel"], projected_gravity=k["projected_gravity"],
             base_height=k["root_pos"][:, 2], command=self.command, dof_pos=k["dof_pos"],
-            default_pose=self.default_pose.float(), pose_weights=self.pose_weights, actions=self.actions,
+            default_pose=self.default_pose_f32, pose_weights=self.pose_weights, actions=self.actions,
             last_actions=self.last_actions, ankle_roll_idx=self._ankle_roll_idx, root_pos=k["root_pos"],
             root_quat=k["root_quat"], foot_pos=k["foot_pos"], foot_vel=foot_vel,
             foot_projected_gravity=k["foot_projected_gravity"], knee_pos=k["knee_pos"], hip_pos=k["hip_pos"],
@@ -320,12 +325,6 @@ class LocomotionEnv:
             if len(pushed):
                 self.sim.add_base_velocity(pushed, sample_push(self.cfg.randomization, len(pushed), self.gen).to(self.device))
                 self.push_timer[pushed] = self._push_interval(len(pushed))
-
-    @property
-    def _ankle_roll_idx(self) -> torch.Tensor:
-        names = self.spec.joint_names
-        return torch.tensor([names.index(j) for j in self.spec.ankle_roll_joints if j in names], dtype=torch.long,
-                            device=self.device)
 
     def _accumulate(self, terms: dict[str, torch.Tensor], k: dict[str, torch.Tensor]) -> None:
         err = torch.linalg.norm(self.command[:, :2] - k["base_lin_vel"][:, :2], dim=1)

@@ -30,7 +30,8 @@ class SimBackend(Protocol):
     # live state, (num_envs, ...)
     qpos: torch.Tensor
     qvel: torch.Tensor
-    # live derived quantities at the current state (computed after every step)
+    # live derived quantities, as mj_step leaves them: computed at the start of the last substep (so one
+    # substep, 5 ms, behind qpos/qvel after ``step``; at the state itself after ``set_state``)
     xpos: torch.Tensor  # body positions, world
     xquat: torch.Tensor  # body orientations, world, wxyz
     sensordata: torch.Tensor

@@ -22,18 +22,22 @@ def _live(array: np.ndarray) -> torch.Tensor:
 class CpuBackend:
     """``num_envs`` simulations of ``model`` stepped on ``nthread`` threads.
 
-    The batch is persistent (one MjData per env) and every step ends with the position and velocity
-    stages computed at the new state, so derived fields (body poses, sensors) describe the current
-    state at no extra cost.
+    A plain batch (one MjData per thread, each env an integration-state row) stepped as mj_step steps:
+    derived fields (body poses, sensors, actuator forces) come from the last substep's forward pass, one
+    substep behind the state. Measured on the G1 at 256 envs, a persistent batch (one MjData per env)
+    with the position and velocity stages recomputed at the new state cost 12-14 % more physics time
+    (its 256 MjData do not stay in cache), and recomputing those stages in a plain batch 9 %.
     """
 
     def __init__(self, model: mujoco.MjModel, num_envs: int, nthread: int = 0):
         self.model = model
         self.num_envs = num_envs
         self.device = torch.device("cpu")
-        self.batch = mujoco.batch.Batch(model, num_envs, nthread=nthread, persistent=True)
+        self.batch = mujoco.batch.Batch(model, num_envs, nthread=nthread)
         self.batch.reset()
         b = self.batch
+        self._state = b.state  # the integration-state rows (a live view): what a call loads and saves
+        self._reset_row = b.state[0].copy()  # time 0, zero warm-start, controls and applied forces
         self.qpos = _live(b.bind("qpos"))
         self.qvel = _live(b.bind("qvel"))
         self._ctrl = _live(b.bind("ctrl"))
@@ -41,7 +45,6 @@ class CpuBackend:
         self.xquat = _live(b.bind("xquat"))
         self.sensordata = _live(b.bind("sensordata")) if model.nsensordata else torch.zeros(num_envs, 0)
         self.actuator_force = _live(b.bind("actuator_force"))
-        self._stage_vel = mujoco.mjtStage.mjSTAGE_VEL.value
         self._default_mass = model.body_mass.copy()
         self._default_ipos = model.body_ipos.copy()
         self._default_geom_friction = model.geom_friction.copy()
@@ -56,14 +59,16 @@ class CpuBackend:
         self._ctrl.copy_(targets)
 
     def step(self, substeps: int) -> None:
-        self.batch.step(nstep=substeps, stage=self._stage_vel)
+        self.batch.step(nstep=substeps)
 
     def set_state(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         ids = env_ids.cpu().numpy()
-        self.batch.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+        self._state[ids] = self._reset_row  # a whole row: time, warm-start, controls, applied forces
         self.qpos[env_ids] = qpos.to(self.qpos.dtype)
         self.qvel[env_ids] = qvel.to(self.qvel.dtype)
-        self.batch.forward(ids, stage=self._stage_vel)
+        # derived fields at the reset state; all stages, since a shared MjData holds another env's values
+        # in any field a call does not compute
+        self.batch.forward(ids)
 
     def set_params(self, env_ids: torch.Tensor, params: PhysicsParams) -> None:
         ids = env_ids.cpu().numpy()
@@ -94,5 +99,7 @@ class CpuBackend:
         self.qvel[env_ids, 0:2] += dv_xy.to(self.qvel.dtype)
 
     def get_data(self, env: int) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        """One env's model and data, for rendering."""
-        return self.batch.get_model(env), self.batch.get_data(env)
+        """One env's model and data with its derived fields at its current state, for rendering."""
+        model, data = self.batch.get_model(env), self.batch.get_data(env)
+        mujoco.mj_forward(model, data)
+        return model, data

@@ -160,8 +160,7 @@ class WarpBackend:
 
     def _substeps(self, substeps: int) -> None:
         for _ in range(substeps):
-            mjw.step2(self.m, self.d)  # actuation, constraint solve, integration
-            self._step1()  # positions, contacts, velocities at the new state
+            mjw.step(self.m, self.d)  # as mj_step, and as CpuBackend: derived fields lag the state by a substep
 
     # ------------------------------------------------------------------ protocol
     def set_ctrl(self, targets: torch.Tensor) -> None:
@@ -198,7 +197,13 @@ class WarpBackend:
         self.qpos[ids] = qpos.to(self.device, self.qpos.dtype)
         self.qvel[ids] = qvel.to(self.device, self.qvel.dtype)
         self.actuator_force[ids] = 0.0  # mj_resetData clears it; no step has acted yet
-        self._launch(("step1",), self._step1)  # all worlds: for those not reset it recomputes the same values
+        # step1 runs on every world; the others keep their exposed derived fields as their last step left
+        # them (a substep behind, as on the CPU backend). Physics does not read them: a step recomputes all.
+        kept = [(t, t.clone()) for t in (self.xpos, self.xquat, self.sensordata)]
+        self._launch(("step1",), self._step1)
+        others = ~self._mask
+        for live, before in kept:
+            live.copy_(torch.where(others.view(-1, *(1,) * (live.dim() - 1)), before, live))
 
     def set_params(self, env_ids: torch.Tensor, params: PhysicsParams) -> None:
         ids, dev, f = env_ids.to(self.device), self.device, torch.float32
