@@ -180,3 +180,20 @@ def test_periodic_checkpoints_follow_the_interval(tmp_path):
     runner.learn()
     assert saved_steps == list(range(1, 13)) + [12]  # interval 0: after every step, plus the final save
     assert load_checkpoint(tmp_path / CHECKPOINT_NAME)["global_step"] == 12
+
+
+def test_seconds_budget_counts_over_resumes(tmp_path):
+    first = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0), tmp_path)
+    first.learn()
+    steps_done = first.global_step
+    # the same budget again: already spent, nothing more runs (a crash-resume finishes the same run)
+    again = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0, resume=True), tmp_path)
+    result = again.learn()
+    assert result.status == "seconds" and again.global_step == steps_done
+    assert "already spent" in result.message
+    # a larger budget trains on for the difference, and the curriculum progress continues from where it was
+    more = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=2.0, resume=True), tmp_path)
+    assert 0.45 < more.training_progress(0.0) < 0.75
+    more.learn()
+    assert more.global_step > steps_done
+    assert 1.9 < more.wall_seconds < 3.5

@@ -47,8 +47,8 @@ class Grow:
     robot: str = "g1_29dof"
     seed: Path | None = None  # seed policy (.onnx or project .pt); default: the released seed of the robot
     preset: Literal["cpu", "paper"] = "cpu"
-    seconds: float | None = 300.0
-    steps: int | None = None
+    seconds: float | None = 300.0  # wall-clock budget of the run, resumes included
+    steps: int | None = None  # step budget of the run, resumes included
     envs: int = 64
     backend: Literal["cpu", "warp"] = "cpu"
     device: str | None = None  # warp backend: cuda / cuda:N / cpu (default: this rank's GPU, else CPU)

@@ -38,7 +38,9 @@ NAN_CHECKPOINT_NAME = "nan_guard.pt"
 @dataclass
 class RunConfig:
     steps: int | None = None  # stop when the global step (vectorised env steps, counted over resumes) reaches it
-    seconds: float | None = None  # stop after this many wall-clock seconds of this call
+    # stop when the run's training wall-clock, counted over resumes like steps, reaches it: a resumed run
+    # finishes the same budget (and the same curriculum); pass a larger budget to train on
+    seconds: float | None = None
     seed: int = 0
     resume: bool = False  # continue from <log_dir>/last.pt if it exists
     checkpoint_every_minutes: float = 10.0
@@ -198,7 +200,8 @@ class Runner:
     def _budget_reached(self, start: float) -> str | None:
         if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
             return "steps"
-        if self.run_cfg.seconds is not None and self._agree(time.perf_counter() - start >= self.run_cfg.seconds):
+        run_seconds = self.wall_seconds + time.perf_counter() - start
+        if self.run_cfg.seconds is not None and self._agree(run_seconds >= self.run_cfg.seconds):
             return "seconds"
         return None
 
@@ -296,8 +299,11 @@ class Runner:
         path = self.save()
         elapsed = time.perf_counter() - start
         message = (
-            f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s; saved {path}"
+            f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s "
+            f"({self.wall_seconds:.1f}s over all calls); saved {path}"
         )
+        if self.resumed_from and elapsed < 1.0:
+            message += " (the budget was already spent: pass a larger --seconds/--steps to train on)"
         if self.distributed:
             gap = max(ddp.max_divergence(m) for m in (agent.actor, agent.critic, agent.obs_normalizer))
             message += f"; {ddp.world_size()} ranks, max parameter divergence {gap:.3g}"
@@ -326,13 +332,13 @@ class Runner:
         disable = not self.run_cfg.progress_bar or not ddp.is_main()
         if self.run_cfg.steps is not None:
             return tqdm(total=self.run_cfg.steps, initial=self.global_step, unit="step", disable=disable)
-        return tqdm(total=math.ceil(self.run_cfg.seconds), unit="s", disable=disable)
+        return tqdm(total=math.ceil(self.run_cfg.seconds), initial=int(self.wall_seconds), unit="s", disable=disable)
 
     def _advance_bar(self, bar: tqdm, start: float) -> None:
         if self.run_cfg.steps is not None:
             bar.update(self.global_step - bar.n)
         else:
-            bar.update(max(0, int(time.perf_counter() - start) - bar.n))
+            bar.update(max(0, int(self.wall_seconds + time.perf_counter() - start) - bar.n))
 
 
 def write_run_config(log_dir: Path, **sections) -> None:

@@ -29,7 +29,7 @@ class TrainSeed:
 
     robot: str = "g1_23dof"
     preset: Literal["cpu", "paper"] = "cpu"
-    seconds: float | None = 600.0  # wall-clock budget of this call
+    seconds: float | None = 600.0  # wall-clock budget of the run, resumes included
     steps: int | None = None  # total vectorised env steps (over resumes)
     envs: int = 128
     backend: Literal["cpu", "warp"] = "cpu"
