@@ -29,10 +29,7 @@ import numpy as np
 import torch
 
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
-
-
-_PARAM_FIELDS = ("body_mass", "body_ipos", "geom_friction", "pair_friction", "actuator_gainprm", "actuator_biasprm")
-_CONST_FIELDS = ("body_mass", "body_ipos")  # fields mj_setConst derives constants from
+from gaitspan.sim.cpu import CONST_FIELDS, PARAM_FIELDS
 
 
 class RawReplay:
@@ -47,13 +44,16 @@ class RawReplay:
     def __init__(self, sim, nthread: int):
         self.sim, self.env_step = sim, sim.step
         self.batch = mujoco.batch.Batch(sim.model, sim.num_envs, nthread=nthread)
+        self.reset_counters()
+
+    def reset_counters(self) -> None:
         self.raw_seconds = self.wrapper_seconds = self.physics_seconds = 0.0
         self.calls = 0
 
     def __call__(self, substeps: int) -> None:
         t0 = time.perf_counter()
         state = self.sim.batch.state.copy()
-        params = {f: v.copy() for f in _PARAM_FIELDS if (v := self.sim.batch.expanded(f)) is not None}
+        params = {f: v.copy() for f in PARAM_FIELDS if (v := self.sim.batch.expanded(f)) is not None}
         t1 = time.perf_counter()
         self.env_step(substeps)
         t2 = time.perf_counter()
@@ -73,7 +73,7 @@ class RawReplay:
             dst = b.expand(f)
             changed = (dst != v).reshape(b.nsim, -1).any(axis=1)
             dst[changed] = v[changed]
-            if f in _CONST_FIELDS:
+            if f in CONST_FIELDS:
                 changed_const |= changed
         if changed_const.any():
             b.set_const(np.flatnonzero(changed_const))
@@ -83,8 +83,7 @@ class RawReplay:
 def measure(env: LocomotionEnv, raw: RawReplay, steps: int, act) -> tuple[float, float, float]:
     """(env control steps/s, raw physics steps/s, share of env time in its physics call) over ``steps``."""
     env.sim.step = raw
-    raw.raw_seconds = raw.wrapper_seconds = raw.physics_seconds = 0.0
-    raw.calls = 0
+    raw.reset_counters()
     try:
         env_seconds, obs = 0.0, env.obs
         for _ in range(steps):

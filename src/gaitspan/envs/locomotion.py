@@ -28,7 +28,6 @@ from gaitspan.rewards.task import TaskRewardConfig, compute_reward
 from gaitspan.robots import RobotSpec, build_model, get_robot
 
 
-
 @dataclass
 class EnvConfig:
     robot: str = "g1_29dof"

@@ -19,6 +19,11 @@ def _live(array: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(array)
 
 
+# the model fields set_params expands per env, and those that feed mj_setConst's derived constants
+PARAM_FIELDS = ("body_mass", "body_ipos", "geom_friction", "pair_friction", "actuator_gainprm", "actuator_biasprm")
+CONST_FIELDS = ("body_mass", "body_ipos")
+
+
 class CpuBackend:
     """``num_envs`` simulations of ``model`` stepped on ``nthread`` threads.
 

@@ -195,12 +195,16 @@ class Runner:
         With a step budget it counts steps; otherwise wall-clock over all calls against ``seconds``."""
         if self.run_cfg.steps:
             return min(self.global_step / self.run_cfg.steps, 1.0)
-        return min((self.wall_seconds + elapsed) / self.run_cfg.seconds, 1.0)
+        return min(self._run_seconds(elapsed) / self.run_cfg.seconds, 1.0)
+
+    def _run_seconds(self, elapsed: float) -> float:
+        """Training wall-clock of the run: earlier calls plus ``elapsed`` of this one."""
+        return self.wall_seconds + elapsed
 
     def _budget_reached(self, start: float) -> str | None:
         if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
             return "steps"
-        run_seconds = self.wall_seconds + time.perf_counter() - start
+        run_seconds = self._run_seconds(time.perf_counter() - start)
         if self.run_cfg.seconds is not None and self._agree(run_seconds >= self.run_cfg.seconds):
             return "seconds"
         return None
@@ -230,6 +234,7 @@ class Runner:
         stats = _IntervalStats(self.device)
         metrics: dict[str, torch.Tensor] = {}
         start = last_checkpoint = last_log_time = time.perf_counter()
+        start_step = self.global_step
         last_log_step, last_log_updates, last_log_timers = self.global_step, self.num_updates, dict(self.timers)
         bar = self._progress_bar()
         self._call_start = start
@@ -302,7 +307,7 @@ class Runner:
             f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s "
             f"({self.wall_seconds:.1f}s over all calls); saved {path}"
         )
-        if self.resumed_from and elapsed < 1.0:
+        if self.resumed_from and self.global_step == start_step:
             message += " (the budget was already spent: pass a larger --seconds/--steps to train on)"
         if self.distributed:
             gap = max(ddp.max_divergence(m) for m in (agent.actor, agent.critic, agent.obs_normalizer))
