@@ -237,3 +237,31 @@ def test_standing_state_shapes():
     s.check()
     with pytest.raises(ValueError):
         replace(s, foot_contact=torch.ones(N, 2)).check()  # not bool
+
+
+def test_relative_tracking_sigma_scales_with_the_command_above_the_reference_speed():
+    cmd = torch.tensor([[0.5, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    vel = cmd.clone()
+    vel[:, 0] -= 0.5  # every env 0.5 m/s short
+    constant = tracking_lin_vel(vel, cmd, 0.25)
+    relative = tracking_lin_vel(vel, cmd, 0.25, speed_ref=1.0)
+    assert torch.allclose(constant, torch.full((3,), math.exp(-1.0)))
+    # at or below the reference speed nothing changes; at 2 m/s sigma is 4x: exp(-0.25 / 1.0)
+    assert torch.allclose(relative[:2], constant[:2])
+    assert torch.isclose(relative[2], torch.tensor(math.exp(-0.25)))
+    # 1 m/s short of 2 m/s keeps exp(-1) of the reward (the constant sigma leaves exp(-4))
+    vel[2, 0] = 1.0
+    assert torch.isclose(tracking_lin_vel(vel, cmd, 0.25, speed_ref=1.0)[2], torch.tensor(math.exp(-1.0)))
+
+
+def test_seed_gated_feet_phase_holds_when_walking_and_fades_at_running_speed():
+    s = replace(_busy_state(), command=torch.tensor([[0.3, 0.0, 0.0], [1.1, 0.0, 0.0], [2.0, 0.0, 0.0]]))
+    _, plain = compute_reward(s, TaskRewardConfig())
+    _, gated = compute_reward(s, TaskRewardConfig(feet_phase_seed_gated=True))
+    ratio = gated["feet_phase"] / plain["feet_phase"]
+    assert ratio[0] > 0.999  # g_dyn(0.3) ~ 3e-4
+    assert torch.isclose(ratio[1], torch.tensor(0.5))  # the gate's centre
+    assert ratio[2] < 1e-3
+    for name in plain:  # nothing else moves
+        if name != "feet_phase":
+            assert torch.equal(plain[name], gated[name]), name

@@ -19,9 +19,11 @@ Variant = Literal["gaitspan", "vanilla", "single_scale_16", "global", "hard_part
 # cpu: a 2-core machine; every value here that differs from paper is a CPU-stability or CPU-speed choice.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": dict(algo="fastsac", envs=4096, actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=0,
-                  residual_range=None, residual_range_run=None, residual_log_std_init=None),
+                  residual_range=None, residual_range_run=None, residual_log_std_init=None,
+                  tracking_sigma_speed_ref=0.0, feet_phase="always"),
     "cpu": dict(algo="ppo", envs=256, actor_lr=1e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=300,
-                residual_range=0.5, residual_range_run=1.5, residual_log_std_init=-4.0),
+                residual_range=0.5, residual_range_run=1.5, residual_log_std_init=-4.0,
+                tracking_sigma_speed_ref=1.0, feet_phase="walking"),
 }
 
 
@@ -100,6 +102,12 @@ class Grow:
     """|a_res| bound at running speed, reached through g_dyn (paper: None, cpu: 1.5)."""
     residual_log_std_init: float | None = None
     """FastSAC: initial log-std of the residual, None = mid-range (paper: None, cpu: -4.0)."""
+    tracking_sigma_speed_ref: float | None = None
+    """Relative velocity tracking: sigma x max(1, |v_cmd| / ref)^2 above ref m/s; 0 = the table's constant sigma
+    (paper: 0.0, cpu: 1.0)."""
+    feet_phase: Literal["always", "walking"] | None = None
+    """Feet-phase term: always (the table) or faded out with g_dyn, so its 1 Hz swing template does not fight
+    flight and a faster cadence (paper: always, cpu: walking)."""
     randomization: bool = True
     """Domain randomisation (the paper's table)."""
     resume: bool = False

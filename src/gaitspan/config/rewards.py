@@ -73,6 +73,13 @@ class TaskRewardConfig:
     ang_vel_sigma: float = 0.25
     feet_phase_sigma: float = 0.008
     swing_height: float = 0.09  # m
+    # CPU-budget options (off = the paper's table; `gaitspan grow --preset cpu` turns both on, see DESIGN-NOTES):
+    # relative tracking: sigma_eff = lin_vel_sigma * max(1, |v_cmd_xy| / ref)^2 for ref > 0, so a command of
+    # 2 m/s that is 1 m/s short still earns exp(-1) instead of exp(-4) and keeps its gradient.
+    lin_vel_sigma_speed_ref: float = 0.0  # m/s; 0 = constant sigma
+    # Fade the feet-phase template with g_seed = 1 - g_dyn: its fixed-clock swing profile (stance foot at
+    # height 0) contradicts flight and a faster cadence, so it holds the walking structure only.
+    feet_phase_seed_gated: bool = False
     # Flight time, Global SLIP, SLIP-Up, SLIP-Low (+ H-SLIP event terms); None = off
     hslip: HSlipConfig | None = field(default_factory=HSlipConfig)
 

@@ -23,7 +23,7 @@ import torch
 from torch import Tensor
 
 from gaitspan.config.rewards import TaskRewardConfig
-from gaitspan.rewards.hslip import HSlipConfig, hslip_reward
+from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate, hslip_reward
 from gaitspan.rewards.state import RewardState, yaw_from_quat
 
 # ---------------------------------------------------------------------------------------------
@@ -31,9 +31,15 @@ from gaitspan.rewards.state import RewardState, yaw_from_quat
 # ---------------------------------------------------------------------------------------------
 
 
-def tracking_lin_vel(base_lin_vel: Tensor, command: Tensor, sigma: float) -> Tensor:
-    """exp(-||v_cmd_xy - v_xy||^2 / sigma), v in the root frame."""
-    return torch.exp(-(command[:, :2] - base_lin_vel[:, :2]).square().sum(-1) / sigma)
+def tracking_lin_vel(base_lin_vel: Tensor, command: Tensor, sigma: float, speed_ref: float = 0.0) -> Tensor:
+    """exp(-||v_cmd_xy - v_xy||^2 / sigma), v in the root frame.
+
+    speed_ref > 0: sigma grows as (|v_cmd_xy| / speed_ref)^2 above speed_ref, i.e. a relative error scale.
+    """
+    sigma_eff: Tensor | float = sigma
+    if speed_ref > 0.0:
+        sigma_eff = sigma * torch.clamp(command[:, :2].norm(dim=-1) / speed_ref, min=1.0).square()
+    return torch.exp(-(command[:, :2] - base_lin_vel[:, :2]).square().sum(-1) / sigma_eff)
 
 
 def tracking_ang_vel(base_ang_vel: Tensor, command: Tensor, sigma: float) -> Tensor:
@@ -143,7 +149,8 @@ _TermFn = Callable[[RewardState, TaskRewardConfig], Tensor]
 
 # config field -> raw term; the key is also the term's name in compute_reward's output.
 TASK_TERMS: dict[str, _TermFn] = {
-    "tracking_lin_vel": lambda s, c: tracking_lin_vel(s.base_lin_vel, s.command, c.lin_vel_sigma),
+    "tracking_lin_vel": lambda s, c: tracking_lin_vel(s.base_lin_vel, s.command, c.lin_vel_sigma,
+                                                      c.lin_vel_sigma_speed_ref),
     "tracking_ang_vel": lambda s, c: tracking_ang_vel(s.base_ang_vel, s.command, c.ang_vel_sigma),
     "feet_phase": lambda s, c: feet_phase(s.feet_height, s.gait_phase, c.swing_height, c.feet_phase_sigma),
     "ang_vel_pitch": lambda s, c: penalty_ang_vel_pitch(s.base_ang_vel),
@@ -180,6 +187,10 @@ def compute_reward(
         weight = getattr(cfg, name)
         if weight != 0.0:
             terms[name] = (weight * dt) * term(state, cfg)
+    if "feet_phase" in terms and cfg.feet_phase_seed_gated:
+        gate = cfg.hslip if cfg.hslip is not None else HSlipConfig()
+        terms["feet_phase"] = terms["feet_phase"] * (1.0 - dynamic_gate(state.command, gate.gate_center,
+                                                                          gate.gate_width))
     if cfg.hslip is not None and cfg.hslip.lambda_hslip != 0.0:
         _, parts, raw = hslip_reward(state, cfg.hslip)
         for name, value in parts.items():

@@ -47,7 +47,9 @@ def grow_env_config(cfg: Grow, wave_scales: tuple[float, ...]) -> EnvConfig:
     if cfg.ablation in ("full", "hslip_only"):
         hslip = HSlipConfig(use_global="global" in cfg.hslip_levels, use_upper="upper" in cfg.hslip_levels,
                             use_lower="lower" in cfg.hslip_levels)
-    rewards = dataclasses.replace(TaskRewardConfig(), hslip=hslip)
+    rewards = dataclasses.replace(TaskRewardConfig(), hslip=hslip,
+                                  lin_vel_sigma_speed_ref=cfg.tracking_sigma_speed_ref or 0.0,
+                                  feet_phase_seed_gated=cfg.feet_phase == "walking")
     env_cfg = EnvConfig(
         robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, seed=ddp.rank_seed(cfg.seed),
         backend=cfg.backend, device=ddp.local_device(cfg.device), terrain=cfg.terrain,
