@@ -14,7 +14,7 @@ from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanPolicy, phase_schedule_weights
 from gaitspan.policies.gaitwave import CoefficientMemory, MemoryConfig
 from gaitspan.train.grow import actor_config, grow_env_config, load_seed
-from gaitspan.train.objective import SelfAnchorHook
+from gaitspan.train.objective import GrowthObjective
 
 
 def forward_command(speeds: torch.Tensor) -> torch.Tensor:
@@ -168,7 +168,7 @@ class _Agent:
 def test_sa_terms_read_the_pre_reset_state_and_the_actors_g_dyn(g1):
     env, seed, actor = g1
     cfg = AnchorConfig(seed_anchor=0.0, residual=0.0, temporal=0.0, coefficient=0.0, self_similarity=1.0)
-    hook = SelfAnchorHook(actor, cfg, env)
+    hook = GrowthObjective(actor, cfg, env)
     obs, _ = env.reset()
     with torch.no_grad():
         parts = actor.forward_parts(obs, obs)
@@ -188,7 +188,8 @@ def test_sa_terms_read_the_pre_reset_state_and_the_actors_g_dyn(g1):
     assert torch.allclose(reward, torch.full((n,), expected), atol=1e-6)
 
     # g_dyn: the actor's, from the command in its observation, not the env's (resampled) command.
-    hook.cfg = dataclasses.replace(cfg, self_similarity=0.0, seed_anchor=1.0)
+    hook = GrowthObjective(actor, dataclasses.replace(cfg, self_similarity=0.0, seed_anchor=1.0), env)
+    hook.bind(_Agent(parts))
     env.command[:] = 2.0
     a_seed = parts["a_seed"][0]
     actions = a_seed + 0.5

@@ -293,7 +293,8 @@ def options(cmd, prefix: str = "") -> dict[str, object]:
     hints = typing.get_type_hints(type(cmd), include_extras=True)
     out: dict[str, object] = {}
     for f in dataclasses.fields(cmd):
-        meta = getattr(hints[f.name], "__metadata__", ())
+        hint = hints[f.name]
+        meta = typing.get_args(hint)[1:] if typing.get_origin(hint) is Annotated else ()
         renamed = [m.name for m in meta if isinstance(m, type(tyro.conf.arg())) and m.name]
         name = (renamed[-1] if renamed else f.name).replace("_", "-")
         value = getattr(cmd, f.name)

@@ -26,6 +26,7 @@ from gaitspan.algos.networks import (
 from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
 from gaitspan.algos.symmetry import SymmetryAugmenter
+from gaitspan.envs.vec_env import VecEnv
 
 
 @dataclass
@@ -158,10 +159,9 @@ class FastSAC:
         self._actor_loss_fn = torch.compile(self._actor_loss) if cfg.compile else self._actor_loss
 
     @classmethod
-    def from_env(cls, env, cfg: FastSACConfig, actor: nn.Module | None = None) -> FastSAC:
-        """Build from the rsl_rl-like env interface (sizes, device, optional action bounds and mirror fns)."""
-        bounds = getattr(env, "action_bounds", None)
-        low, high = bounds if bounds is not None else (None, None)
+    def from_env(cls, env: VecEnv, cfg: FastSACConfig, actor: nn.Module | None = None) -> FastSAC:
+        """Build from the env's sizes, device and action box, and its mirror functions if it has them."""
+        low, high = env.action_bounds
         symmetry = SymmetryAugmenter.from_env(env) if cfg.use_symmetry else None
         if cfg.use_symmetry and symmetry is None:
             warnings.warn("use_symmetry is set but the env has no mirror_obs/mirror_priv_obs/mirror_actions: off")

@@ -37,6 +37,7 @@ from torch import nn
 
 from gaitspan.algos.networks import ComposedActor, GaussianActor, mlp
 from gaitspan.algos.normalizer import EmpiricalNormalizer
+from gaitspan.envs.vec_env import VecEnv
 
 
 @dataclass
@@ -162,9 +163,8 @@ class PPO:
         self._pending: dict[str, torch.Tensor] = {}
 
     @classmethod
-    def from_env(cls, env, cfg: PPOConfig, actor: nn.Module | None = None) -> PPO:
-        bounds = getattr(env, "action_bounds", None)
-        low, high = bounds if bounds is not None else (None, None)
+    def from_env(cls, env: VecEnv, cfg: PPOConfig, actor: nn.Module | None = None) -> PPO:
+        low, high = env.action_bounds
         return cls(env.num_obs, env.num_privileged_obs, env.num_actions, env.num_envs, cfg, env.device, low, high,
                    actor)
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import torch
 
 from gaitspan.algos.replay import TransitionBatch
+from gaitspan.envs.vec_env import MirroredEnv
 
 MirrorFn = Callable[[torch.Tensor], torch.Tensor]
 
@@ -23,12 +24,10 @@ class SymmetryAugmenter:
 
     @classmethod
     def from_env(cls, env: object) -> SymmetryAugmenter | None:
-        """None when the env does not provide all three mirror functions (symmetry then stays off)."""
-        names = ("mirror_obs", "mirror_priv_obs", "mirror_actions")
-        fns = [getattr(env, name, None) for name in names]
-        if any(fn is None or not callable(fn) for fn in fns):
+        """None when the env is no `MirroredEnv` (lacks a mirror function): symmetry then stays off."""
+        if not isinstance(env, MirroredEnv):
             return None
-        return cls(*fns)
+        return cls(env.mirror_obs, env.mirror_priv_obs, env.mirror_actions)
 
     def mirror(self, batch: TransitionBatch) -> TransitionBatch:
         return TransitionBatch(

@@ -14,7 +14,7 @@ from gaitspan.envs.gait import (
     wave_phase_features,
 )
 from gaitspan.envs.math import projected_gravity, quat_rotate, quat_rotate_inverse
-from gaitspan.envs.observations import ObsLayout
+from gaitspan.envs.observations import ObsBlocks, ObsLayout, ObsTerm
 from gaitspan.envs.randomization import (
     EnvRandomization,
     sample_physics,
@@ -25,11 +25,18 @@ from gaitspan.rewards.state import RewardState, leg_lengths
 from gaitspan.rewards.task import compute_reward
 from gaitspan.robots import RobotSpec, build_model, get_robot
 
+# The critic-only columns of the privileged observation, after the actor observation (ObsBlocks.privileged).
+PRIVILEGED_TERMS = ObsLayout((
+    ObsTerm("base_lin_vel", 3), ObsTerm("base_height", 1), ObsTerm("foot_contact", 2), ObsTerm("friction", 1),
+    ObsTerm("torso_mass_add", 1),
+))
+
 
 class LocomotionEnv:
     """``step(actions) -> obs, privileged_obs, reward, done, info``, all batched torch tensors.
 
     Actions are raw policy outputs in the seed convention: ``q_target = q_default + scale * clip(a, -100, 100)``.
+    Implements `envs.vec_env.VecEnv` and `MirroredEnv`; ``obs_blocks`` names the observations' column blocks.
     """
 
     def __init__(self, cfg: EnvConfig, spec: RobotSpec | None = None, model: mujoco.MjModel | None = None):
@@ -48,8 +55,7 @@ class LocomotionEnv:
         self._index_model()
         dev, f = self.device, torch.float32
         self.layout = ObsLayout.for_seed(d, self.spec.ang_vel_obs_scale, self.spec.dof_vel_obs_scale)
-        self.num_obs = self.layout.dim + 4 * len(cfg.wave_scales)
-        self.num_privileged_obs = self.num_obs + 3 + 1 + 2 + 2
+        self.obs_blocks = ObsBlocks.stacked(self.layout.dim, len(cfg.wave_scales), PRIVILEGED_TERMS.dim)
         # Host copies drive resets (sampled on the CPU generator); device copies are used every step.
         self.default_pose_host = torch.tensor(self.spec.default_pose, dtype=torch.float64)
         self.default_pose = self.default_pose_host.to(dev, self.sim.qpos.dtype)
@@ -121,6 +127,14 @@ class LocomotionEnv:
 
     # ---------------------------------------------------------------- state views
     @property
+    def num_obs(self) -> int:
+        return self.obs_blocks.num_obs
+
+    @property
+    def num_privileged_obs(self) -> int:
+        return self.obs_blocks.num_privileged_obs
+
+    @property
     def root_quat(self) -> torch.Tensor:
         return self.sim.qpos[:, 3:7]
 
@@ -156,10 +170,12 @@ class LocomotionEnv:
         if self.cfg.wave_scales:
             phases = scaled_phases(self.gait.cycles, self.gait.standing, self.cfg.wave_scales)
             obs = torch.cat([obs, wave_phase_features(phases)], dim=1)
-        priv = torch.cat([
-            obs, k["base_lin_vel"], k["root_pos"][:, 2:3], self.foot_contact.float(),
-            self.rand.friction[:, None].float(), self.rand.torso_mass_add[:, None].float(),
-        ], dim=1)
+        privileged = {
+            "base_lin_vel": k["base_lin_vel"], "base_height": k["root_pos"][:, 2:3],
+            "foot_contact": self.foot_contact.float(), "friction": self.rand.friction[:, None].float(),
+            "torso_mass_add": self.rand.torso_mass_add[:, None].float(),
+        }
+        priv = torch.cat([obs, *(privileged[t.name] for t in PRIVILEGED_TERMS.terms)], dim=1)
         return obs, priv
 
     # ---------------------------------------------------------------- reset
@@ -265,6 +281,8 @@ class LocomotionEnv:
         time_out = self.episode_step >= self.max_episode_steps
         done = fell | time_out
         info: dict = {"time_outs": time_out & ~fell, "fell": fell}
+        if not self.cfg.only_positive_rewards:  # the named terms sum to the reward only when it is not clipped
+            info["reward_terms"] = terms
 
         self._advance_clocks()
         # The step's state before any auto-reset overwrites it: what the objective's policy-dependent terms read.
@@ -318,18 +336,21 @@ class LocomotionEnv:
 
     # ---------------------------------------------------------------- symmetry
     def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
-        d = self.layout.dim
-        seed_part = self.layout.mirror(obs[:, :d], self.mirror_perm, self.mirror_sign)
+        blocks = self.obs_blocks
+        seed_part = self.layout.mirror(obs[:, blocks.seed], self.mirror_perm, self.mirror_sign)
         if not self.cfg.wave_scales:
             return seed_part
-        return torch.cat([seed_part, mirror_wave_phase_features(obs[:, d:])], dim=1)
+        return torch.cat([seed_part, mirror_wave_phase_features(obs[:, blocks.wave_phase])], dim=1)
 
     def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
-        n = self.num_obs
+        blocks = self.obs_blocks
         out = priv.clone()
-        out[:, :n] = self.mirror_obs(priv[:, :n])
-        out[:, n + 1] = -priv[:, n + 1]  # lateral base velocity
-        out[:, n + 4 : n + 6] = priv[:, n + 4 : n + 6].flip(-1)  # foot contacts
+        out[:, blocks.actor] = self.mirror_obs(priv[:, blocks.actor])
+        extra = out[:, blocks.privileged]  # a view: writes land in out
+        lateral_vel = PRIVILEGED_TERMS.slice("base_lin_vel").start + 1
+        feet = PRIVILEGED_TERMS.slice("foot_contact")
+        extra[:, lateral_vel] = -extra[:, lateral_vel]
+        extra[:, feet] = extra[:, feet].flip(-1)  # (left, right) contacts swap
         return out
 
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
@@ -338,8 +359,7 @@ class LocomotionEnv:
     def set_wave_scales(self, scales: tuple[float, ...]) -> None:
         """Observe the GaitWave phase block for these scales (or none): a policy's observation decides it."""
         self.cfg.wave_scales = tuple(scales)
-        self.num_obs = self.layout.dim + 4 * len(self.cfg.wave_scales)
-        self.num_privileged_obs = self.num_obs + 3 + 1 + 2 + 2
+        self.obs_blocks = ObsBlocks.stacked(self.layout.dim, len(self.cfg.wave_scales), PRIVILEGED_TERMS.dim)
         self.obs, self.priv = self._observations(self._kin)
 
     def set_training_progress(self, progress: float) -> None:

@@ -8,13 +8,15 @@ it and GaitWave uses it to substitute phase features and commands.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cached_property
 from typing import Any
 
 import torch
 
 from gaitspan.errors import ObservationSizeError
+
+WAVE_PHASE_PER_SCALE = 4  # GaitWave phase features per scale: sin and cos of the (left, right) phases
 
 
 @dataclass(frozen=True)
@@ -150,3 +152,43 @@ class ObsLayout:
             sl = self.slice(name)
             out[..., sl] = obs[..., sl].flip(-1)
         return out
+
+
+@dataclass(frozen=True)
+class ObsBlocks:
+    """Named column blocks of the env's observations, so code slices them by name, not by widths and offsets.
+
+        observation            = [actor | wave_cache]       actor = [seed | wave_phase]
+        privileged observation = [actor | privileged]
+
+    seed: the seed's `ObsLayout` terms. wave_phase: GaitWave's phase features (`gait.wave_phase_features`,
+    4 per scale; empty without wave scales). wave_cache: the frozen seed's action waves, appended in training
+    by `train.grow.SeedWaveEnv` (empty on the bare env). privileged: the critic-only state.
+    """
+
+    actor: slice
+    seed: slice
+    wave_phase: slice
+    wave_cache: slice
+    privileged: slice
+
+    @classmethod
+    def stacked(cls, seed_dim: int, num_wave_scales: int = 0, privileged_dim: int = 0) -> ObsBlocks:
+        """The env's blocks: seed, then wave_phase, then (privileged observation) the privileged block."""
+        actor_dim = seed_dim + WAVE_PHASE_PER_SCALE * num_wave_scales
+        return cls(actor=slice(0, actor_dim), seed=slice(0, seed_dim), wave_phase=slice(seed_dim, actor_dim),
+                   wave_cache=slice(actor_dim, actor_dim), privileged=slice(actor_dim, actor_dim + privileged_dim))
+
+    def with_wave_cache(self, width: int) -> ObsBlocks:
+        """These blocks with a wave_cache of ``width`` columns right after the actor observation."""
+        return replace(self, wave_cache=slice(self.actor.stop, self.actor.stop + width))
+
+    @property
+    def num_obs(self) -> int:
+        """Width of the observation (actor and wave cache)."""
+        return max(self.actor.stop, self.wave_cache.stop)
+
+    @property
+    def num_privileged_obs(self) -> int:
+        """Width of the privileged observation (actor and privileged)."""
+        return max(self.actor.stop, self.privileged.stop)

@@ -12,13 +12,14 @@ import html
 import json
 import math
 from pathlib import Path
-from typing import Mapping
+from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from gaitspan.config.eval import ReportConfig
 from gaitspan.eval import figures
+from gaitspan.eval.metrics import as_numpy
 from gaitspan.eval.ramp import RampConfig, RampResult, ramp_band_metrics, run_ramp
 from gaitspan.eval.sim2sim import VARIANTS, run_sim2sim
 from gaitspan.eval.sweep import (
@@ -29,6 +30,9 @@ from gaitspan.eval.sweep import (
     write_metrics,
 )
 from gaitspan.eval.terrain import parse_terrain, run_terrain_table
+
+if TYPE_CHECKING:
+    import torch
 
 SPEED_FIGURES = ("tracking_error", "mean_flight_time", "mean_power", "mean_forward_velocity", "fall_rate")
 WAVE_SCALE_ATTRS = ("wave_scales", "scales", "rhythm_scales")  # where a GaitSpan policy may keep rho_k
@@ -145,15 +149,23 @@ def plot_ramp_velocity(ramp: RampResult, out_path: Path, title: str | None = Non
     return out_path
 
 
+@runtime_checkable
+class CoefficientPolicy(Protocol):
+    """A policy with GaitWave coefficients to draw (GaitSpanPolicy)."""
+
+    def coefficient_field(self, speeds: torch.Tensor) -> torch.Tensor:
+        """(S, K) weight of each wave at each commanded forward speed (S,)."""
+        ...
+
+
 def _coefficients(policy, speeds: np.ndarray):
-    """(alpha (S, K), scales (K,)) of a policy that exposes ``coefficient_field(speeds)``, else None."""
-    if not hasattr(policy, "coefficient_field"):
+    """(alpha (S, K), scales (K,)) of a `CoefficientPolicy`, else None."""
+    if not isinstance(policy, CoefficientPolicy):
         return None
     import torch
 
     with torch.no_grad():
-        alpha = policy.coefficient_field(torch.as_tensor(speeds, dtype=torch.float32))
-    alpha = np.asarray(alpha.detach().cpu() if hasattr(alpha, "detach") else alpha, dtype=float)
+        alpha = as_numpy(policy.coefficient_field(torch.as_tensor(speeds, dtype=torch.float32))).astype(float)
     scales = next((getattr(policy, a) for a in WAVE_SCALE_ATTRS if hasattr(policy, a)), None)
     scales = np.arange(alpha.shape[1]) if scales is None else np.asarray(scales, dtype=float).ravel()
     return alpha, scales

@@ -30,6 +30,7 @@ from gaitspan.eval.terrain import (
 )
 from gaitspan.robots import get_robot
 from gaitspan.robots.model import FLOOR
+from gaitspan.sim.cpu import CpuBackend
 
 GL_BACKENDS = ("egl", "osmesa")
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -143,7 +144,7 @@ class FrameRecorder:
     """A ramp ``on_step`` hook that renders env 0 every ``stride`` control steps."""
 
     def __init__(self, env: LocomotionEnv, cfg: VideoConfig):
-        if not hasattr(env.sim, "get_data"):
+        if not isinstance(env.sim, CpuBackend):
             raise ValueError("video needs the CPU backend (per-env MjData)")
         ensure_headless_gl()
         self.env, self.cfg = env, cfg

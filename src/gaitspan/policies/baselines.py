@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from gaitspan.algos.networks import GaussianActor, mlp
+from gaitspan.algos.networks import ComposedActor, GaussianActor, mlp
 from gaitspan.errors import GaitSpanError
 from gaitspan.policies.seed import FrozenMLP, JointMismatchError, MLPSpec
 from gaitspan.safe_io import PolicyLoadError, check_plain
@@ -155,7 +155,7 @@ def deterministic_action(actor: nn.Module, obs_norm: torch.Tensor, obs_raw: torc
                          high: torch.Tensor) -> torch.Tensor:
     """FastSAC's deterministic action (noise 0) for a plain or a composed actor."""
     half, centre = (high - low) / 2, (high + low) / 2
-    if not hasattr(actor, "forward_parts"):
+    if not isinstance(actor, ComposedActor):
         mean = actor(obs_norm)[0]
         return centre + half * torch.tanh(mean)
     parts = actor.forward_parts(obs_norm, obs_raw)

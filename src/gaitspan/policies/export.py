@@ -36,7 +36,7 @@ def export_policy(path: str | Path, robot: str, out: str | Path) -> Path:
     policy.eval()
     extra = {
         "robot": spec.name, "default_pose": list(spec.default_pose), "action_scale": spec.action_scale,
-        "phase_scales": list(getattr(policy, "wave_scales", ())), "gait_period_s": 1.0, "control_dt_s": 0.02,
+        "phase_scales": list(policy.wave_scales), "gait_period_s": 1.0, "control_dt_s": 0.02,
         "source": path.name,
     }
     return policy.export_onnx(Path(out), extra_metadata=extra, dynamic_batch=True)

@@ -8,7 +8,8 @@
     r(v)       = r_walk + (r_run - r_walk) g_dyn(v)  the residual's bound grows with the commanded speed
 
 The actor observation is the seed's observation (its `ObsLayout`, first `layout.dim` columns) followed by the
-env's "wave_phase" block (`gaitwave.wave_phase_features`, 4 per scale) at `wave_phase_start`. The seed reads
+env's "wave_phase" block (`gaitwave.wave_phase_features`, 4 per scale); `obs_blocks` names where each block
+sits (in training a wave_cache block of the seed's waves follows, `train.grow.SeedWaveEnv`). The seed reads
 the *raw* observation with its phase features replaced per scale and its command clamped into its trained box
 (R_seed); the memory and the residual read the *normalised* observation and the true command.
 
@@ -37,7 +38,7 @@ from torch import nn
 
 from gaitspan.algos.networks import GaussianActor
 from gaitspan.envs.gait import split_wave_phase_features
-from gaitspan.envs.observations import ObsLayout, ObsTerm
+from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsBlocks, ObsLayout, ObsTerm
 from gaitspan.errors import ObservationSizeError
 from gaitspan.policies.gaitwave import DEFAULT_SCALES, CoefficientMemory, MemoryConfig
 from gaitspan.policies.seed import FrozenMLP, SeedPolicy, export_onnx
@@ -147,13 +148,18 @@ class GaitSpanActor(nn.Module):
         self.obs_dim, self.action_dim = obs_dim, action_dim
         self.scales = cfg.wave_scales
         self.num_waves = max(len(self.scales), 1)
-        self.wave_phase_start = layout.dim if cfg.wave_phase_start is None else cfg.wave_phase_start
-        wave_end = self.wave_phase_start + 4 * len(self.scales)
+        wave_start = layout.dim if cfg.wave_phase_start is None else cfg.wave_phase_start
+        wave_end = wave_start + WAVE_PHASE_PER_SCALE * len(self.scales)
         if obs_dim < max(layout.dim, wave_end):
             raise ObservationSizeError(
                 f"actor observation of width {obs_dim} cannot hold the seed layout ({layout.dim}) and the "
-                f"wave_phase block ({4 * len(self.scales)} columns at {self.wave_phase_start})"
+                f"wave_phase block ({wave_end - wave_start} columns at {wave_start})"
             )
+        # The actor sees no privileged columns; in training the seed's waves ride along after its observation.
+        self.obs_blocks = ObsBlocks(
+            actor=slice(0, obs_dim), seed=slice(0, layout.dim), wave_phase=slice(wave_start, wave_end),
+            wave_cache=slice(obs_dim, obs_dim + self.num_waves * action_dim), privileged=slice(obs_dim, obs_dim),
+        )
 
         # R_seed: the seed's trained command box; +-default for vx, vy where its metadata does not say.
         bounds = seed.metadata.command_bounds()
@@ -194,11 +200,10 @@ class GaitSpanActor(nn.Module):
     def seed_observations(self, obs_raw: torch.Tensor) -> torch.Tensor:
         """(K, N, D) what the seed sees: its raw observation, command clamped, phase features per scale."""
         seed_cmd = torch.maximum(torch.minimum(self.command(obs_raw), self.command_high), self.command_low)
-        obs = self.layout.with_command(obs_raw[..., : self.layout.dim], seed_cmd)
+        obs = self.layout.with_command(obs_raw[..., self.obs_blocks.seed], seed_cmd)
         if not self.scales:
             return obs[None]
-        block = obs_raw[..., self.wave_phase_start : self.wave_phase_start + 4 * len(self.scales)]
-        sin, cos = split_wave_phase_features(block, len(self.scales))  # (N, K, 2) each
+        sin, cos = split_wave_phase_features(obs_raw[..., self.obs_blocks.wave_phase], len(self.scales))  # (N, K, 2)
         # Written as features, not through with_phase(atan2(sin, cos)): at rho = 1 the seed then sees its own
         # observation bit for bit.
         out = obs[None].expand(len(self.scales), *obs.shape).clone()
@@ -215,13 +220,14 @@ class GaitSpanActor(nn.Module):
     # ------------------------------------------------------------------------------------------- outputs
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor]:
         """a_seed (K, N, A), alpha (N, K), a_wave (N, A), mean and log_std (N, A) of the residual head."""
-        cached_width = self.obs_dim + self.num_waves * self.action_dim
+        blocks = self.obs_blocks
+        cached_width = blocks.num_obs
         if obs_raw.shape[-1] == cached_width and obs_norm.shape[-1] == cached_width:
             # Training: the waves were computed once per env step and ride along in the observation (see
             # train.grow.SeedWaveEnv), so updates on replayed batches never run the seed again.
             n = obs_raw.shape[:-1]
-            a_seed = obs_raw[..., self.obs_dim:].reshape(*n, self.num_waves, self.action_dim).movedim(-2, 0)
-            obs_raw, obs_norm = obs_raw[..., : self.obs_dim], obs_norm[..., : self.obs_dim]
+            a_seed = obs_raw[..., blocks.wave_cache].reshape(*n, self.num_waves, self.action_dim).movedim(-2, 0)
+            obs_raw, obs_norm = obs_raw[..., blocks.actor], obs_norm[..., blocks.actor]
         elif obs_raw.shape[-1] == self.obs_dim and obs_norm.shape[-1] == self.obs_dim:
             a_seed = self.seed_waves(obs_raw)
         else:
@@ -283,9 +289,9 @@ class GaitSpanActor(nn.Module):
 
     def obs_layout(self) -> ObsLayout:
         """The full actor observation as a layout (seed terms, then wave_phase), for export metadata."""
-        terms = list(self.layout.terms)
-        if self.scales and self.wave_phase_start == self.layout.dim:
-            terms.append(ObsTerm("wave_phase", 4 * len(self.scales)))
+        terms, wave = list(self.layout.terms), self.obs_blocks.wave_phase
+        if self.scales and wave.start == self.obs_blocks.seed.stop:
+            terms.append(ObsTerm("wave_phase", wave.stop - wave.start))
         return ObsLayout(tuple(terms))
 
     def config_dict(self) -> dict[str, Any]:

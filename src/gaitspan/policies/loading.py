@@ -78,7 +78,7 @@ def load_policy(path: str | Path, env) -> Callable[[torch.Tensor], torch.Tensor]
         policy.check_robot(env.spec.joint_names, env.spec.name)
     except JointMismatchError as err:
         raise JointMismatchError(f"{path}: {err}") from None
-    env.set_wave_scales(tuple(getattr(policy, "wave_scales", ())))  # GaitSpan policies observe their phase block
+    env.set_wave_scales(tuple(policy.wave_scales))  # GaitSpan policies observe their phase block, the others none
     if policy.obs_dim != env.num_obs:
         raise ObservationSizeError(
             f"{path.name} expects observations of size {policy.obs_dim}, but robot {env.spec.name} "

@@ -208,6 +208,8 @@ def _freeze(module: nn.Module) -> None:
 class SeedPolicy(nn.Module):
     """Frozen seed actor: forward(obs (..., obs_dim)) -> raw action (..., action_dim)."""
 
+    wave_scales: tuple[float, ...] = ()  # observes its own layout only, no GaitWave phase block (as the baselines)
+
     def __init__(self, actor: nn.Module, metadata: SeedMetadata, layout: ObsLayout | None = None) -> None:
         super().__init__()
         _freeze(actor)

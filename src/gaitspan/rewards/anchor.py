@@ -110,6 +110,9 @@ class PhasePrototypes(nn.Module):
     def bins(self, phase: Tensor) -> Tensor:
         return phase_bin(phase, self.num_bins)
 
+    def reset(self, env_ids: Tensor) -> None:
+        """Nothing to reset: the prototypes are statistics over every env's episodes, not one env's."""
+
     def loss(self, features: Tensor, phase: Tensor) -> Tensor:
         """(N,) ||f - fbar_bin(phase)||^2 (prototype detached; 0 for a bin never updated)."""
         j = self.bins(phase)
@@ -128,6 +131,28 @@ class PhasePrototypes(nn.Module):
         new = torch.where(self.initialized.unsqueeze(-1), ema, mean)
         self.prototypes.copy_(torch.where(seen.unsqueeze(-1), new, self.prototypes))
         self.initialized |= seen
+
+
+class ActionHistory:
+    """a_{t-1} and a_seed_{t-1} of the temporal term, per env; zero at an episode's start (`reset`)."""
+
+    def __init__(self, num_envs: int, num_actions: int, device: torch.device | str = "cpu"):
+        self.actions = torch.zeros(num_envs, num_actions, device=device)
+        self.seed_actions = torch.zeros(num_envs, num_actions, device=device)
+
+    def update(self, actions: Tensor, seed_actions: Tensor) -> None:
+        self.actions, self.seed_actions = actions.detach(), seed_actions.detach()
+
+    def reset(self, env_ids: Tensor) -> None:
+        """Zero the history of ``env_ids`` (long indices), whose episodes start again."""
+        self.actions = self.actions.index_fill(0, env_ids, 0.0)
+        self.seed_actions = self.seed_actions.index_fill(0, env_ids, 0.0)
+
+    def state_dict(self) -> dict[str, Tensor]:
+        return {"last_actions": self.actions, "last_seed": self.seed_actions}
+
+    def load_state_dict(self, state: dict[str, Tensor]) -> None:
+        self.actions, self.seed_actions = state["last_actions"], state["last_seed"]
 
 
 def self_anchored_loss(

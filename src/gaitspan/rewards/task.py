@@ -24,6 +24,7 @@ from torch import Tensor
 
 from gaitspan.config.rewards import TaskRewardConfig
 from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate, hslip_reward
+from gaitspan.rewards.objective import assemble_objective
 from gaitspan.rewards.state import RewardState, yaw_from_quat
 
 # ---------------------------------------------------------------------------------------------
@@ -177,7 +178,9 @@ def compute_reward(
     * H-SLIP (cfg.hslip not None): dt * lambda_H-SLIP * (weighted H-SLIP parts), named as in
       hslip.hslip_contributions (global_slip_comp, ..., flight_time, stance_slip);
     * extra_terms: added as given, i.e. already weighted per-step contributions (for example the
-      self-anchored penalty, see anchor.as_reward_terms); a name clash raises.
+      self-anchored penalty, see anchor.as_reward_terms); a name clash raises KeyError.
+
+    The sum is `objective.assemble_objective`'s, the one the training loop's objective uses.
 
     If ``diagnostics`` is a dict, the raw H-SLIP terms and gates (g_dyn, g_track, ...) are put in it.
     """
@@ -197,10 +200,6 @@ def compute_reward(
             terms[name] = dt * value
         if diagnostics is not None:
             diagnostics.update(raw)
-    for name, value in (extra_terms or {}).items():
-        if name in terms:
-            raise KeyError(f"extra reward term {name!r} clashes with a configured term")
-        terms[name] = value
-    if not terms:
+    if not terms and not extra_terms:
         return state.base_height.new_zeros(state.num_envs), terms
-    return torch.stack(list(terms.values())).sum(0), terms
+    return assemble_objective(terms, extra_terms or {})

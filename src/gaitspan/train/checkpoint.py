@@ -1,8 +1,11 @@
 """Atomic checkpoints and RNG state capture, as plain data (tensors, numbers, strings, lists, dicts) that
-`torch.load(..., weights_only=True)` reads back: a checkpoint never holds a pickled object (see gaitspan.safe_io)."""
+`torch.load(..., weights_only=True)` reads back: a checkpoint never holds a pickled object (see gaitspan.safe_io).
+`RunCheckpoints` is the save/resume both runners share."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import random
 import tempfile
@@ -13,6 +16,9 @@ import torch
 
 from gaitspan.errors import GaitSpanError
 from gaitspan.safe_io import UnreadableFileError, check_plain, load_plain
+
+CHECKPOINT_NAME = "last.pt"
+NAN_CHECKPOINT_NAME = "nan_guard.pt"
 
 
 def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
@@ -88,3 +94,83 @@ def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"].cpu())
     if "torch_cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all([s.cpu() for s in state["torch_cuda"]])
+
+
+def plain_config(cfg) -> dict:
+    """A config dataclass as JSON-like plain data (tuples become lists; other objects, e.g. paths, strings)."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
+
+
+class RunCheckpoints:
+    """Save and resume, shared by both runners.
+
+    `<log_dir>/last.pt` holds ``algo``, the agent, the global step, the training wall-clock (the curriculum's
+    clock), RNG states, the env's and the hook's state_dicts and both configs, plus what a runner adds in
+    `_extra_checkpoint_state(path)` and reads back in `_load_extra_checkpoint_state(state)`. A checkpoint
+    without ``algo`` is FastSAC's (written before the key existed). Expects ``agent``, ``env``, ``hook``,
+    ``agent_cfg``, ``run_cfg``, ``log_dir``, ``device``, ``global_step``, ``wall_seconds``, ``run_seconds()``
+    and the class attributes ``algo`` and ``log_prefix``.
+    """
+
+    algo = "fastsac"
+    log_prefix = "[runner]"
+    resumed_from: Path | None = None
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return Path(self.log_dir) / CHECKPOINT_NAME
+
+    def checkpoint_state(self) -> dict:
+        state = {
+            "format": 1, "algo": self.algo, "agent": self.agent.state_dict(), "global_step": self.global_step,
+            "wall_seconds": self.run_seconds(), "rng": rng_state(),
+            "agent_cfg": plain_config(self.agent_cfg), "run_cfg": plain_config(self.run_cfg),
+            "hook": self.hook.state_dict(),
+        }
+        if hasattr(self.env, "state_dict"):  # optional: toy envs and wrappers may keep no state
+            state["env"] = self.env.state_dict()
+        return state
+
+    def _extra_checkpoint_state(self, path: Path) -> dict:
+        """What this runner adds to the checkpoint at ``path`` (it may write files of its own first)."""
+        return {}
+
+    def _load_extra_checkpoint_state(self, state: dict) -> None:
+        """Read back what `_extra_checkpoint_state` added."""
+
+    def save(self, path: Path | None = None) -> Path:
+        """Write the checkpoint atomically to ``path`` (default last.pt; the NaN guard writes its own file)."""
+        path = Path(path) if path is not None else self.checkpoint_path
+        state = self.checkpoint_state()
+        state.update(self._extra_checkpoint_state(path))
+        save_checkpoint(path, state)
+        return path
+
+    def _resume(self) -> None:
+        path = self.checkpoint_path
+        if not path.exists():
+            print(f"{self.log_prefix} resume: no checkpoint at {path}, starting a fresh run")
+            return
+        state = load_checkpoint(path, map_location=self.device)
+        algo = state.get("algo", "fastsac")
+        if algo != self.algo:
+            raise CorruptCheckpointError(
+                f"{path} is not a {type(self.agent).__name__} checkpoint (algo {algo!r}); resume it with the "
+                "algorithm that wrote it or use another run folder")
+        try:
+            self.agent.load_state_dict(state["agent"])
+            self.global_step = int(state["global_step"])
+            self.wall_seconds = float(state.get("wall_seconds", 0.0))
+            if "env" in state and hasattr(self.env, "load_state_dict"):
+                self.env.load_state_dict(state["env"])
+            if "hook" in state:
+                self.hook.load_state_dict(state["hook"])
+            set_rng_state(state["rng"])
+            self._load_extra_checkpoint_state(state)
+        except KeyError as err:
+            raise CorruptCheckpointError(f"checkpoint {path} is missing key {err}; start without --resume") from None
+        except (RuntimeError, ValueError, TypeError) as err:  # e.g. networks of another size than this run's
+            what = " ".join(str(err).split()) or type(err).__name__  # one line
+            raise CorruptCheckpointError(f"checkpoint {path} does not fit this run ({what[:240]})") from None
+        self.resumed_from = path
+        print(f"{self.log_prefix} resumed from {path} at global step {self.global_step}")

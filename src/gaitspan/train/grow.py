@@ -21,7 +21,7 @@ from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig,
 from gaitspan.policies.gaitwave import MemoryConfig
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
-from gaitspan.train.objective import CoefficientAnchorLoss, SelfAnchorHook
+from gaitspan.train.objective import GrowthObjective
 from gaitspan.train.runner import RunConfig, Runner, write_run_config
 from gaitspan.train.snapshots import write_snapshot
 
@@ -94,8 +94,8 @@ def run_grow(cfg: Grow) -> int:
     seed = load_seed(seed_path, env)
     actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
     env = SeedWaveEnv(env, actor)
-    actor.auxiliary_loss = CoefficientAnchorLoss(actor, cfg.anchor)
-    hook = SelfAnchorHook(actor, cfg.anchor, env.env)
+    hook = GrowthObjective(actor, cfg.anchor, env.env)  # the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
+    actor.auxiliary_loss = hook.coefficient_anchor  # an actor loss: it acts on the memory's parameters
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes)
     snapshots = Snapshots(cfg, actor, seed_path)
@@ -138,7 +138,8 @@ def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy:
 
 
 class SeedWaveEnv:
-    """The env with the seed's action waves appended to the actor observation (K * A columns).
+    """The env with the seed's action waves appended to the actor observation (K * A columns, the
+    ``obs_blocks.wave_cache`` block).
 
     The frozen seed is queried once per env step (K * N rows) instead of inside every update on replayed
     batches (K * batch rows, three times per update): the replay buffer stores the waves with the
@@ -147,7 +148,8 @@ class SeedWaveEnv:
 
     def __init__(self, env: LocomotionEnv, actor: GaitSpanActor):
         self.env, self.actor = env, actor
-        self.num_obs = env.num_obs + actor.num_waves * env.num_actions
+        self.obs_blocks = env.obs_blocks.with_wave_cache(actor.num_waves * env.num_actions)
+        self.num_obs = self.obs_blocks.num_obs
 
     def __getattr__(self, name):
         return getattr(self.env, name)
@@ -170,10 +172,10 @@ class SeedWaveEnv:
 
     def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
         # The mirrored state's waves are taken as the mirrored waves: exact for a left/right-symmetric seed.
-        n, d, a = obs.shape[0], self.env.num_obs, self.env.num_actions
-        waves = obs[:, d:].reshape(n, -1, a)
+        n, a, blocks = obs.shape[0], self.env.num_actions, self.obs_blocks
+        waves = obs[:, blocks.wave_cache].reshape(n, -1, a)
         mirrored = self.env.mirror_actions(waves.reshape(-1, a)).reshape(n, -1)
-        return torch.cat([self.env.mirror_obs(obs[:, :d]), mirrored], dim=1)
+        return torch.cat([self.env.mirror_obs(obs[:, blocks.actor]), mirrored], dim=1)
 
     def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
         return self.env.mirror_priv_obs(priv)
@@ -185,8 +187,8 @@ class SeedWaveEnv:
 def policy_payload(runner, actor: GaitSpanActor, seed_file: Path) -> dict:
     """The deployable grown policy (normaliser + actor + embedded seed + bounds) as one plain-data dict."""
     agent = runner.agent
-    norm, d = agent.obs_normalizer, actor.obs_dim  # the cached-wave columns are training-only
-    obs_norm = {"mean": norm.mean[:d], "var": norm.var[:d], "eps": norm.eps, "clip": norm.clip}
+    norm, cols = agent.obs_normalizer, actor.obs_blocks.actor  # the wave_cache columns are training-only
+    obs_norm = {"mean": norm.mean[cols], "var": norm.var[cols], "eps": norm.eps, "clip": norm.clip}
     payload = gaitspan_payload(actor, obs_norm, (agent.action_low, agent.action_high),
                                seed_file=seed_file if seed_file.suffix == ".onnx" else None)
     payload["robot"] = runner.env.spec.name

@@ -1,10 +1,16 @@
-"""The growth objective's policy-dependent parts: r = r_task + lambda_H r_H-SLIP - lambda_SA L_SA.
+"""The training loop's one assembly point of the growth objective: r = r_task + lambda_H r_H-SLIP - lambda_SA L_SA.
 
-The env computes r_task and r_H-SLIP (they need physics state) and publishes the step's pre-reset state in
-``info["step_state"]``. `SelfAnchorHook` adds -dt * lambda_SA * L_SA from the actor's parts of the *same*
-step (the parts the learner acted with) and that pre-reset state, with the one g_dyn the actor computed from
-the command it saw. The coefficient anchor acts on the memory's parameters (it depends on state and command,
-not on the action), so it is an auxiliary actor loss (`CoefficientAnchorLoss`), not a reward.
+The env computes r_task and r_H-SLIP (they need physics state; `rewards.task.compute_reward`, named terms) and
+publishes the step's pre-reset state in ``info["step_state"]``. `GrowthObjective` adds the SA group
+(`rewards.objective.SelfAnchorTerms`) from the actor's parts of the *same* step (the parts the learner acted
+with) and that pre-reset state, with the one g_dyn the actor computed from the command it saw, and sums all
+named contributions with `rewards.objective.assemble_objective`. The coefficient anchor acts on the memory's
+parameters (it depends on state and command, not on the action), so it is an auxiliary actor loss
+(`CoefficientAnchorLoss`, owned here as ``coefficient_anchor``), not a reward.
+
+Logs: every SA term's per-episode sum as episode/rew_sa_<term> (the env logs its own terms as
+episode/rew_<term>), the SA terms' step means as train/sa_<term> (lambda_SA w_j L_j, >= 0) and the coefficient
+anchor's last value as train/coefficient_anchor.
 """
 
 from __future__ import annotations
@@ -15,13 +21,11 @@ import torch
 
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.policies.gaitspan_actor import GaitSpanActor
+from gaitspan.rewards.anchor import AnchorInputs, self_anchored_loss
+from gaitspan.rewards.objective import EpisodeSums, SelfAnchorTerms, assemble_objective
 from gaitspan.train.hooks import TrainingHook
-from gaitspan.rewards.anchor import (
-    AnchorInputs,
-    PhasePrototypes,
-    self_anchored_loss,
-    self_similarity_features,
-)
+
+ENV_REWARD_TERM = "task_hslip"  # the env's r_task + lambda_H r_H-SLIP when it does not publish its named parts
 
 
 def rest_coefficients(actor: GaitSpanActor) -> tuple[float, ...]:
@@ -33,13 +37,17 @@ def rest_coefficients(actor: GaitSpanActor) -> tuple[float, ...]:
 
 
 class CoefficientAnchorLoss(torch.nn.Module):
-    """w(v) ||alpha - alpha_rest||^2, stronger at low commanded speed; added to the actor loss."""
+    """w(v) ||alpha - alpha_rest||^2, stronger at low commanded speed; added to the actor loss.
+
+    ``last_value`` holds the last batch's loss (detached; None before the first actor update) for the logs.
+    """
 
     def __init__(self, actor: GaitSpanActor, cfg: AnchorConfig):
         super().__init__()
         self.cfg = dataclasses.replace(cfg, seed_anchor=0.0, residual=0.0, self_similarity=0.0, temporal=0.0,
                                        coefficient_beta=rest_coefficients(actor))
         self._actor = [actor]  # not a submodule: the actor owns this loss, not the other way round
+        self.last_value: torch.Tensor | None = None
 
     def forward(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> torch.Tensor:
         actor = self._actor[0]
@@ -50,62 +58,80 @@ class CoefficientAnchorLoss(torch.nn.Module):
         parts = AnchorInputs(actions=obs_norm, seed_actions=obs_norm, residual=obs_norm, last_actions=obs_norm,
                              last_seed_actions=obs_norm, alpha=alpha, g_dyn=actor.dynamic_gate(command))
         loss, _ = self_anchored_loss(parts, self.cfg)
-        return loss.mean()
+        loss = loss.mean()
+        self.last_value = loss.detach()
+        return loss
 
 
-class SelfAnchorHook(TrainingHook):
-    """Per-step self-anchored terms, subtracted from the env reward: -dt * lambda_SA * L_SA.
+class GrowthObjective(TrainingHook):
+    """The per-step reward the learner sees: the env's named task + H-SLIP contributions and the SA terms.
 
-    Actions enter in joint-target radians (raw action x action scale) so the terms weigh a joint the same
-    whatever the action scale. Prototypes of the phase-aware self-similarity are EMA buffers (no gradient).
+    ``on_step`` returns r_total = assemble_objective(env_contributions, sa_contributions). The env's part enters
+    by name when the env publishes its contributions in ``info["reward_terms"]`` (they must sum to its reward),
+    otherwise as one term ``task_hslip`` (the env's reward). Actions enter the SA terms in joint-target radians.
     """
 
     def __init__(self, actor: GaitSpanActor, cfg: AnchorConfig, env):
-        self.actor, self.cfg = actor, dataclasses.replace(cfg, coefficient=0.0)
-        n, d = env.num_envs, env.num_actions
-        self.dt, self.scale = env.dt, env.spec.action_scale
-        self.default_pose = env.default_pose.float()
+        self.actor, self.cfg = actor, cfg
+        self.scale = env.spec.action_scale
         self.speed_max = env.cfg.commands.lin_vel_x[1]
-        self.prototypes = PhasePrototypes(cfg.num_phase_bins, 2 * d + 3, cfg.prototype_momentum)
-        self.last_actions = torch.zeros(n, d, device=env.device)
-        self.last_seed = torch.zeros(n, d, device=env.device)
+        self.sa_terms = SelfAnchorTerms(cfg, env.dt, env.num_envs, env.num_actions, env.default_pose.float())
+        self.episode_sums = EpisodeSums(env.num_envs, env.device)  # of the SA terms: the env sums its own
+        self.coefficient_anchor = CoefficientAnchorLoss(actor, cfg)  # the actor's auxiliary loss
         self.agent = None
+        self._episode_log: dict[str, float] = {}
 
     def bind(self, agent) -> None:
         self.agent = agent
 
     def _parts(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
         """The actor's parts of this step: the ones the learner acted with, else one more forward pass."""
-        parts = getattr(self.agent, "last_parts", None)
+        parts = getattr(self.agent, "last_parts", None)  # FastSAC keeps them; PPO does not
         if parts is not None and parts["a_wave"].shape[0] == obs.shape[0]:
             return parts
         return self.actor.forward_parts(self.agent.obs_normalizer(obs), obs)
 
     @torch.no_grad()
+    def sa_contributions(self, parts: dict[str, torch.Tensor], actions: torch.Tensor,
+                         info: dict) -> dict[str, torch.Tensor]:
+        """The SA group sa_<term> (N,) of the step from the actor's parts; advances the SA terms' state
+        (prototypes, last actions): once per env step."""
+        return self.sa_terms(actions=actions * self.scale, seed_actions=parts["a_seed"][0] * self.scale,
+                             wave_actions=parts["a_wave"] * self.scale, alpha=parts["alpha"], g_dyn=parts["g_dyn"],
+                             step_state=info["step_state"])
+
+    @staticmethod
+    def env_contributions(reward: torch.Tensor, info: dict) -> dict[str, torch.Tensor]:
+        """The env's named task + H-SLIP contributions if it publishes them, else its reward as one term."""
+        return info.get("reward_terms") or {ENV_REWARD_TERM: reward}
+
+    @torch.no_grad()
     def on_step(self, obs, actions, next_obs, reward, done, info):
         parts = self._parts(obs)
-        step = info["step_state"]  # the env's post-step state before any auto-reset
-        a_seed = parts["a_seed"][0] * self.scale
-        a = actions * self.scale
-        residual = a - parts["a_wave"] * self.scale
-        features = self_similarity_features(step["dof_pos"], step["dof_vel"], step["projected_gravity"],
-                                            self.default_pose, self.cfg.dof_vel_scale)
-        phase = step["gait_phase"][:, 0]
-        inputs = AnchorInputs(
-            actions=a, seed_actions=a_seed, residual=residual, last_actions=self.last_actions,
-            last_seed_actions=self.last_seed, alpha=parts["alpha"], g_dyn=parts["g_dyn"],
-            features=features, phase=phase,
-        )
-        loss, terms = self_anchored_loss(inputs, self.cfg, self.prototypes if self.cfg.self_similarity else None)
-        if self.cfg.self_similarity:
-            self.prototypes.update(features, phase)
-        self.last_actions = torch.where(done[:, None], torch.zeros_like(a), a)
-        self.last_seed = torch.where(done[:, None], torch.zeros_like(a_seed), a_seed)
-        scalars = {f"sa_{name}": value.mean() for name, value in terms.items()}
+        sa = self.sa_contributions(parts, actions, info)
+        total, _ = assemble_objective(self.env_contributions(reward, info), sa)
+        self.episode_sums.add(sa)
+        ended = done.bool().nonzero().flatten()
+        if len(ended):
+            self._episode_log = self.episode_sums.pop(ended)
+            self.sa_terms.reset(ended)
+        scalars = {name: value.mean() / -self.sa_terms.dt for name, value in sa.items()}  # lambda_SA w_j L_j
         if parts["alpha"].shape[1] > 1:
             scalars["alpha_mean_wave1"] = parts["alpha"][:, 1:].mean()
-        scalars["residual_abs_mean"] = residual.abs().mean()
-        return reward - self.dt * loss, scalars
+        scalars["residual_abs_mean"] = ((actions - parts["a_wave"]) * self.scale).abs().mean()
+        if self.coefficient_anchor.last_value is not None:
+            scalars["coefficient_anchor"] = self.coefficient_anchor.last_value
+        return total, scalars
+
+    def on_reset(self) -> None:
+        """Every env restarts (the runner's env.reset()): the SA terms' per-env state and the sums too."""
+        self.sa_terms.reset(torch.arange(self.episode_sums.num_envs, device=self.episode_sums.device))
+        self.episode_sums.reset()
+        self._episode_log = {}
+
+    def pop_episode_log(self) -> dict[str, float]:
+        log, self._episode_log = self._episode_log, {}
+        return log
 
     def on_log(self, writer, step: int) -> None:
         """The coefficient field: alpha per wave at a grid of commanded speeds (at the mean state)."""
@@ -120,10 +146,7 @@ class SelfAnchorHook(TrainingHook):
                 writer.add_scalar(f"coefficients/alpha{k}_v{speed:.1f}", value, step)
 
     def state_dict(self) -> dict:
-        return {"prototypes": self.prototypes.state_dict(), "last_actions": self.last_actions,
-                "last_seed": self.last_seed}
+        return self.sa_terms.state_dict()  # {"prototypes", "last_actions", "last_seed"}, as the first sessions'
 
     def load_state_dict(self, state: dict) -> None:
-        self.prototypes.load_state_dict(state["prototypes"])
-        if "last_actions" in state:
-            self.last_actions, self.last_seed = state["last_actions"], state["last_seed"]
+        self.sa_terms.load_state_dict(state)

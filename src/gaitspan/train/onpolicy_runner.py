@@ -9,43 +9,32 @@ iterations: a step budget may be overshot by up to num_steps_per_env - 1 steps. 
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 
 from gaitspan.algos.ppo import PPO, PPOConfig
+from gaitspan.envs.vec_env import VecEnv
 from gaitspan.train import distributed as ddp
 from gaitspan.train.hooks import TrainingHook
-from gaitspan.train.checkpoint import load_checkpoint, rng_state, save_checkpoint, seed_everything, set_rng_state
-from gaitspan.train.runner import (
-    CHECKPOINT_NAME,
-    NAN_CHECKPOINT_NAME,
-    RunClock,
-    RunConfig,
-    RunResult,
-    _all_finite,
-    _IntervalStats,
-)
-
-TIMERS = ("env", "act", "update", "hook", "other")
+from gaitspan.train.checkpoint import seed_everything
+from gaitspan.train.runner_base import TIMERS, IntervalStats, RunConfig, RunnerBase, RunResult, all_finite
 
 
-class OnPolicyRunner(RunClock):
+class OnPolicyRunner(RunnerBase):
     """`OnPolicyRunner(env, ppo_cfg, run_cfg, log_dir, actor=None, hook=None).learn() -> RunResult`.
 
-    ``hook``: as Runner's (``on_step``, ``bind``, ``on_log``, ``state_dict``/``load_state_dict``); its ``on_step``
-    gets the actions the env executed (the sample clipped into the action box).
+    ``hook``: as Runner's (a `train.hooks.TrainingHook`); its ``on_step`` gets the actions the env executed (the
+    sample clipped into the action box). Checkpoints: `train.checkpoint.RunCheckpoints` plus the iteration.
     ``on_iteration``: callables ``f(runner)`` run after every update (e.g. policy snapshots).
     """
 
+    algo, log_prefix = "ppo", "[ppo-runner]"
+
     def __init__(
-        self, env, ppo_cfg: PPOConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
+        self, env: VecEnv, ppo_cfg: PPOConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
         on_iteration: list[Callable[[OnPolicyRunner], None]] | None = None,
     ) -> None:
         if run_cfg.steps is None and run_cfg.seconds is None:
@@ -73,61 +62,12 @@ class OnPolicyRunner(RunClock):
         elif self.checkpoint_path.exists():
             print(f"[ppo-runner] note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
 
-    # ---------------------------------------------------------------- checkpoints
-    @property
-    def checkpoint_path(self) -> Path:
-        return self.log_dir / CHECKPOINT_NAME
+    # ---------------------------------------------------------------- checkpoints (see RunCheckpoints)
+    def _extra_checkpoint_state(self, path: Path) -> dict:
+        return {"iteration": self.iteration}
 
-    def checkpoint_state(self) -> dict:
-        state = {
-            "format": 1, "algo": "ppo", "agent": self.agent.state_dict(), "global_step": self.global_step,
-            "iteration": self.iteration, "wall_seconds": self.run_seconds(), "rng": rng_state(),
-            # JSON round trip: tuples become lists, so the checkpoint holds only weights_only-safe types.
-            "agent_cfg": json.loads(json.dumps(dataclasses.asdict(self.agent_cfg))),
-            "run_cfg": json.loads(json.dumps(dataclasses.asdict(self.run_cfg), default=str)),
-        }
-        if hasattr(self.env, "state_dict"):
-            state["env"] = self.env.state_dict()
-        state["hook"] = self.hook.state_dict()
-        return state
-
-    def save(self, path: Path | None = None) -> Path:
-        return save_checkpoint(path or self.checkpoint_path, self.checkpoint_state())
-
-    def _resume(self) -> None:
-        if not self.checkpoint_path.exists():
-            print(f"[ppo-runner] resume: no checkpoint at {self.checkpoint_path}, starting a fresh run")
-            return
-        state = load_checkpoint(self.checkpoint_path, map_location=self.device)
-        if state.get("algo") != "ppo":
-            raise ValueError(f"{self.checkpoint_path} is not a PPO checkpoint (algo {state.get('algo', 'fastsac')!r}); "
-                             "resume it with the algorithm that wrote it or use another run folder")
-        self.agent.load_state_dict(state["agent"])
-        self.global_step, self.iteration = int(state["global_step"]), int(state["iteration"])
-        self.wall_seconds = float(state.get("wall_seconds", 0.0))
-        if "env" in state and hasattr(self.env, "load_state_dict"):
-            self.env.load_state_dict(state["env"])
-        if "hook" in state:
-            self.hook.load_state_dict(state["hook"])
-        set_rng_state(state["rng"])
-        self.resumed_from = self.checkpoint_path
-        print(f"[ppo-runner] resumed from {self.checkpoint_path} at global step {self.global_step}")
-
-    # ---------------------------------------------------------------- helpers
-    def _budget_reached(self, start: float) -> str | None:
-        if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
-            return "steps"
-        if self.run_cfg.seconds is not None and self.wall_seconds + time.perf_counter() - start >= self.run_cfg.seconds:
-            return "seconds"
-        return None
-
-    def _nan_stop(self, what: str) -> RunResult:
-        path = self.save(self.log_dir / NAN_CHECKPOINT_NAME)
-        last_good = self.checkpoint_path if self.checkpoint_path.exists() else "none yet"
-        message = (f"[ppo-runner] NaN guard: non-finite {what} at global step {self.global_step}; "
-                   f"saved {path} and stopped (last good checkpoint: {last_good})")
-        print(message)
-        return RunResult("nan", self.global_step, path, message)
+    def _load_extra_checkpoint_state(self, state: dict) -> None:
+        self.iteration = int(state["iteration"])
 
     # ---------------------------------------------------------------- loop
     def _collect(self, obs, priv, start, stats, ep_return, ep_length):
@@ -148,13 +88,13 @@ class OnPolicyRunner(RunClock):
                 time_outs = info.get("time_outs")
                 time_outs = torch.zeros_like(done) if time_outs is None else time_outs.bool()
                 final_priv = _terminal_priv(info, next_priv, done)
-                if cfg.nan_guard and not _all_finite(next_obs, next_priv, reward, final_priv):
+                if cfg.nan_guard and not all_finite(next_obs, next_priv, reward, final_priv):
                     return self._nan_stop("observations or rewards from the env")
                 agent.process_env_step(reward, done, time_outs, final_priv)
                 agent.observe(next_obs, next_priv)
                 ep_return += reward
                 ep_length += 1
-                stats.add_episodes(ep_return, ep_length, done, info.get("episode"))
+                stats.add_episodes(ep_return, ep_length, done, info.get("episode"), self.hook.pop_episode_log())
                 ep_return.masked_fill_(done, 0.0)
                 ep_length.masked_fill_(done, 0.0)
                 obs, priv = next_obs, next_priv
@@ -162,13 +102,11 @@ class OnPolicyRunner(RunClock):
         return obs, priv
 
     def learn(self) -> RunResult:
-        from torch.utils.tensorboard import SummaryWriter  # lazy: importing tensorboard is slow
-
         env, agent, cfg = self.env, self.agent, self.run_cfg
-        writer = SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
+        writer = self._writer()
         ep_return = torch.zeros(env.num_envs, device=self.device)
         ep_length = torch.zeros(env.num_envs, device=self.device)
-        stats = _IntervalStats(self.device)
+        stats = IntervalStats(self.device)
         start = last_checkpoint = last_log_time = time.perf_counter()
         start_step = self.global_step
         last_log_step, last_log_updates, last_log_timers = self.global_step, agent.num_gradient_steps, dict(self.timers)
@@ -176,6 +114,7 @@ class OnPolicyRunner(RunClock):
         self._call_start = start
         result: RunResult | None = None
         obs, priv = env.reset()
+        self.hook.on_reset()
         agent.observe(obs, priv)
         try:
             while (reason := self._budget_reached(start)) is None:
@@ -189,7 +128,7 @@ class OnPolicyRunner(RunClock):
                     agent.compute_returns(priv)
                     metrics = agent.update()
                 self.iteration += 1
-                if cfg.nan_guard and not _all_finite(*metrics.values()):
+                if cfg.nan_guard and not all_finite(*metrics.values()):
                     result = self._nan_stop(f"losses ({', '.join(metrics)})")
                     break
                 stats.add_metrics(metrics)
@@ -227,33 +166,6 @@ class OnPolicyRunner(RunClock):
         print(message)
         return RunResult(reason, self.global_step, path, message)
 
-    # ---------------------------------------------------------------- logging / progress
-    def _log(self, writer, bar, stats, wall: float, steps: int, updates: int, timers_before) -> None:
-        values = stats.pop_means()
-        wall = max(wall, 1e-9)
-        values["perf/env_steps_per_s"] = steps * self.env.num_envs / wall
-        values["perf/updates_per_s"] = updates / wall
-        loop = max(self.timers["loop"] - timers_before["loop"], 1e-9)
-        for name in TIMERS:
-            values[f"perf/share_{name}"] = (self.timers[name] - timers_before[name]) / loop
-        for key, value in values.items():
-            writer.add_scalar(key, value, self.global_step)
-        self.hook.on_log(writer, self.global_step)
-        self.last_log = values
-        if "rollout/episode_return" in values:
-            bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
-
-    def _progress_bar(self) -> tqdm:
-        disable = not self.run_cfg.progress_bar
-        if self.run_cfg.steps is not None:
-            return tqdm(total=self.run_cfg.steps, initial=self.global_step, unit="step", disable=disable)
-        return tqdm(total=math.ceil(self.run_cfg.seconds), initial=int(self.wall_seconds), unit="s", disable=disable)
-
-    def _advance_bar(self, bar: tqdm, start: float) -> None:
-        if self.run_cfg.steps is not None:
-            bar.update(max(0, min(self.global_step, bar.total) - bar.n))
-        else:
-            bar.update(max(0, int(self.wall_seconds + time.perf_counter() - start) - bar.n))
 
 
 def _terminal_priv(info: dict, next_priv: torch.Tensor, done: torch.Tensor) -> torch.Tensor:

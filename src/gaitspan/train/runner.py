@@ -7,7 +7,8 @@ saved with it in its own atomic file `<log_dir>/replay.pt` (large: 64 envs x 102
 ~100 MB), written first, then last.pt, which records the buffer's token: a resumed run continues with the
 same buffer, unless the two files do not match (a crash between the two writes, a deleted replay.pt, another
 buffer size, or several ranks, whose shards are not saved); then it prints a note and refills the buffer
-(updates restart once `learning_starts` steps are in).
+(updates restart once `learning_starts` steps are in). What both runners save and resume is
+`train.checkpoint.RunCheckpoints`; this runner adds the replay buffer.
 
 A run killed at any moment (kill -9, a machine restart) and resumed continues as the same run, from its last
 checkpoint: networks, optimisers, buffer, step and clock (so curves and curriculum), RNG states and the env's
@@ -19,105 +20,40 @@ resumed run ending where the uninterrupted one does, within noise).
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
 import json
-import math
 import shlex
 import sys
 import time
 import uuid
-from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
 
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig
+from gaitspan.envs.vec_env import VecEnv
 from gaitspan.train import distributed as ddp
 from gaitspan.train.hooks import TrainingHook
 from gaitspan.errors import GaitSpanError
 from gaitspan.train.checkpoint import (
-    CorruptCheckpointError,
+    CHECKPOINT_NAME,
+    NAN_CHECKPOINT_NAME,
     load_checkpoint,
-    rng_state,
     save_checkpoint,
     seed_everything,
-    set_rng_state,
 )
+from gaitspan.train.runner_base import TIMERS, IntervalStats, RunClock, RunConfig, RunnerBase, RunResult, all_finite
 
-CHECKPOINT_NAME = "last.pt"
+__all__ = ["CHECKPOINT_NAME", "NAN_CHECKPOINT_NAME", "REPLAY_NAME", "RunClock", "RunConfig", "RunResult", "Runner",
+           "write_run_config"]
+
 REPLAY_NAME = "replay.pt"  # the replay buffer of last.pt, saved next to it
-NAN_CHECKPOINT_NAME = "nan_guard.pt"
 
 
-@dataclass
-class RunConfig:
-    steps: int | None = None  # stop when the global step (vectorised env steps, counted over resumes) reaches it
-    # stop when the run's training wall-clock, counted over resumes like steps, reaches it: a resumed run
-    # finishes the same budget (and the same curriculum); pass a larger budget to train on
-    seconds: float | None = None
-    seed: int = 0
-    resume: bool = False  # continue from <log_dir>/last.pt if it exists
-    checkpoint_every_minutes: float = 10.0
-    log_every_steps: int = 100
-    progress_bar: bool = True
-    nan_guard: bool = True  # stop cleanly on non-finite observations, rewards or losses
-    sync_timers: bool = False  # CUDA: synchronise around timed sections so the time shares are exact
-
-
-@dataclass
-class RunResult:
-    status: str  # "steps" | "seconds" (budget reached), "nan" (guard tripped), "interrupted"
-    global_step: int
-    checkpoint: Path | None
-    message: str
-
-
-class RunClock:
-    """Phase timers and the run's budget clock, shared by both runners. Expects ``run_cfg``, ``device``,
-    ``timers``, ``wall_seconds`` (earlier calls), ``_call_start`` (the running call) and ``global_step``."""
-
-    @contextlib.contextmanager
-    def _timed(self, name: str):
-        sync = self.run_cfg.sync_timers and self.device.type == "cuda"
-        if sync:
-            torch.cuda.synchronize(self.device)
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            if sync:
-                torch.cuda.synchronize(self.device)
-            self.timers[name] += time.perf_counter() - start
-
-    def timer_shares(self) -> dict[str, float]:
-        """Fraction of the loop's wall-clock spent in env stepping, acting, updating and bookkeeping."""
-        loop = max(self.timers["loop"], 1e-9)
-        return {k: v / loop for k, v in self.timers.items() if k != "loop"}
-
-    def run_seconds(self) -> float:
-        """Training wall-clock of the run so far, resumes included."""
-        return self.wall_seconds + (time.perf_counter() - self._call_start if self._call_start else 0.0)
-
-    def _run_seconds(self, elapsed: float) -> float:
-        """Training wall-clock of the run: earlier calls plus ``elapsed`` of this one."""
-        return self.wall_seconds + elapsed
-
-    def training_progress(self, elapsed: float) -> float:
-        """Share of the budget done, in [0, 1]: drives env curricula (the high-speed command bias ramp).
-        With a step budget it counts steps; otherwise wall-clock over all calls against ``seconds``."""
-        if self.run_cfg.steps:
-            return min(self.global_step / self.run_cfg.steps, 1.0)
-        return min(self._run_seconds(elapsed) / self.run_cfg.seconds, 1.0)
-
-
-class Runner(RunClock):
+class Runner(RunnerBase):
     """`Runner(env, agent_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`."""
 
     def __init__(
-        self, env, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
+        self, env: VecEnv, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
         on_step_end: list | None = None,
     ) -> None:
         """``hook`` (a `train.hooks.TrainingHook`, optional) extends the loop without touching it: it may
@@ -148,7 +84,7 @@ class Runner(RunClock):
         self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
         self._call_start: float | None = None  # start of the running learn() call
         # Seconds spent per phase; "loop" is the wall-clock of the whole loop (the shares' denominator).
-        self.timers: dict[str, float] = {"env": 0.0, "act": 0.0, "update": 0.0, "hook": 0.0, "other": 0.0, "loop": 0.0}
+        self.timers: dict[str, float] = {name: 0.0 for name in (*TIMERS, "loop")}
         self.num_updates = 0  # critic gradient steps in this process
         self.last_log: dict[str, float] = {}
         self.resumed_from: Path | None = None
@@ -157,41 +93,25 @@ class Runner(RunClock):
         elif self.checkpoint_path.exists():
             print(f"[runner] note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
 
-    # ---------------------------------------------------------------- checkpoints
-    @property
-    def checkpoint_path(self) -> Path:
-        return self.log_dir / CHECKPOINT_NAME
-
+    # ---------------------------------------------------------------- checkpoints (see RunCheckpoints)
     @property
     def replay_path(self) -> Path:
         return self.log_dir / REPLAY_NAME
-
-    def checkpoint_state(self) -> dict:
-        """Everything but the replay buffer (`save` writes that to its own file), as plain data."""
-        state = {
-            "format": 1,
-            "agent": self.agent.state_dict(),
-            "global_step": self.global_step,
-            "wall_seconds": self.wall_seconds + (time.perf_counter() - self._call_start if self._call_start else 0.0),
-            "rng": rng_state(),
-            "agent_cfg": dataclasses.asdict(self.agent_cfg),
-            "run_cfg": dataclasses.asdict(self.run_cfg),
-        }
-        if hasattr(self.env, "state_dict"):
-            state["env"] = self.env.state_dict()
-        state["hook"] = self.hook.state_dict()
-        return state
 
     def save(self, path: Path | None = None) -> Path:
         """Write the checkpoint; at `checkpoint_path` the replay buffer first, then last.pt naming its token,
         so last.pt never refers to a buffer file older than itself (other paths, e.g. the NaN guard's, carry
         no buffer and leave replay.pt as it is)."""
-        path = path or self.checkpoint_path
+        path = Path(path) if path is not None else self.checkpoint_path
         if ddp.is_main():  # ranks hold identical networks; rank 0 writes
-            state = self.checkpoint_state()
-            state["replay"] = self._save_replay() if path == self.checkpoint_path else None
-            save_checkpoint(path, state)
+            super().save(path)
         return path
+
+    def _extra_checkpoint_state(self, path: Path) -> dict:
+        return {"replay": self._save_replay() if path == self.checkpoint_path else None}
+
+    def _load_extra_checkpoint_state(self, state: dict) -> None:
+        self._resume_replay(state.get("replay"))
 
     def _save_replay(self) -> dict | None:
         if self.distributed:  # every rank holds its own shard; only rank 0 writes: the shards refill
@@ -199,44 +119,6 @@ class Runner(RunClock):
         token = uuid.uuid4().hex  # os.urandom: consumes none of the seeded RNGs
         save_checkpoint(self.replay_path, {"format": 1, "token": token, "buffer": self.replay.state_dict()})
         return {"file": REPLAY_NAME, "token": token, "step": self.replay.step}
-
-    def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
-        """Normaliser statistics over every rank's observations, so the ranks' normalisers stay identical."""
-        if self.distributed:
-            obs, priv = ddp.all_gather_cat(obs), ddp.all_gather_cat(priv)
-        self.agent.observe(obs, priv)
-
-    def _agree(self, flag: bool) -> bool:
-        """True on every rank if it is true on any: stop decisions must be collective, or ranks deadlock."""
-        if not self.distributed:
-            return flag
-        t = torch.tensor(float(flag), device=self.device)
-        torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
-        return bool(t.item())
-
-    def _resume(self) -> None:
-        if not self.checkpoint_path.exists():
-            print(f"[runner] resume: no checkpoint at {self.checkpoint_path}, starting a fresh run")
-            return
-        path = self.checkpoint_path
-        state = load_checkpoint(path, map_location=self.device)
-        try:
-            self.agent.load_state_dict(state["agent"])
-            self.global_step = int(state["global_step"])
-            self.wall_seconds = float(state.get("wall_seconds", 0.0))
-            if "env" in state and hasattr(self.env, "load_state_dict"):
-                self.env.load_state_dict(state["env"])
-            if "hook" in state:
-                self.hook.load_state_dict(state["hook"])
-            set_rng_state(state["rng"])
-        except KeyError as err:
-            raise CorruptCheckpointError(f"checkpoint {path} is missing key {err}; start without --resume") from None
-        except (RuntimeError, ValueError, TypeError) as err:  # e.g. networks of another size than this run's
-            what = " ".join(str(err).split()) or type(err).__name__  # one line
-            raise CorruptCheckpointError(f"checkpoint {path} does not fit this run ({what[:240]})") from None
-        self._resume_replay(state.get("replay"))
-        self.resumed_from = path
-        print(f"[runner] resumed from {path} at global step {self.global_step}")
 
     def _resume_replay(self, saved: dict | None) -> None:
         """The buffer last.pt names, if replay.pt still matches it; otherwise a note, and the buffer refills."""
@@ -259,6 +141,12 @@ class Runner(RunClock):
             return refill(f"{self.replay_path} does not fit this run ({err})")
         print(f"[runner] replay buffer restored from {self.replay_path} ({len(self.replay)} transitions)")
 
+    def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
+        """Normaliser statistics over every rank's observations, so the ranks' normalisers stay identical."""
+        if self.distributed:
+            obs, priv = ddp.all_gather_cat(obs), ddp.all_gather_cat(priv)
+        self.agent.observe(obs, priv)
+
     # ---------------------------------------------------------------- helpers
     def _terminal_observations(self, info, next_obs, next_priv, done):
         """Observations the transition really ended in: pre-reset ones for envs that ended, if given.
@@ -273,37 +161,14 @@ class Runner(RunClock):
         obs[done], priv[done] = final_obs, final_priv
         return obs, priv
 
-    def _budget_reached(self, start: float) -> str | None:
-        if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
-            return "steps"
-        run_seconds = self._run_seconds(time.perf_counter() - start)
-        if self.run_cfg.seconds is not None and self._agree(run_seconds >= self.run_cfg.seconds):
-            return "seconds"
-        return None
-
-    def _nan_stop(self, what: str) -> RunResult:
-        path = self.save(self.log_dir / NAN_CHECKPOINT_NAME)
-        last_good = self.checkpoint_path if self.checkpoint_path.exists() else "none yet"
-        message = (
-            f"[runner] NaN guard: non-finite {what} at global step {self.global_step}; "
-            f"saved {path} and stopped (last good checkpoint: {last_good})"
-        )
-        print(message)
-        return RunResult("nan", self.global_step, path, message)
-
     # ---------------------------------------------------------------- loop
     def learn(self) -> RunResult:
         env, agent, cfg = self.env, self.agent, self.run_cfg
-        from torch.utils.tensorboard import (
-            SummaryWriter,  # lazy: importing tensorboard is slow
-        )
-
-        writer = (SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
-                  if ddp.is_main() else _NullWriter())
+        writer = self._writer()
         num_envs = env.num_envs
         ep_return = torch.zeros(num_envs, device=self.device)
         ep_length = torch.zeros(num_envs, device=self.device)
-        stats = _IntervalStats(self.device)
+        stats = IntervalStats(self.device)
         metrics: dict[str, torch.Tensor] = {}
         start = last_checkpoint = last_log_time = time.perf_counter()
         start_step = self.global_step
@@ -312,6 +177,7 @@ class Runner(RunClock):
         self._call_start = start
         result: RunResult | None = None
         obs, priv = env.reset()
+        self.hook.on_reset()
         self._observe(obs, priv)
         try:
             while (reason := self._budget_reached(start)) is None:
@@ -330,14 +196,15 @@ class Runner(RunClock):
                     time_outs = info.get("time_outs")
                     time_outs = torch.zeros_like(done) if time_outs is None else time_outs.bool()
                     final_obs, final_priv = self._terminal_observations(info, next_obs, next_priv, done)
-                    if cfg.nan_guard and self._agree(not _all_finite(next_obs, next_priv, reward, final_obs, final_priv)):
+                    finite = all_finite(next_obs, next_priv, reward, final_obs, final_priv)
+                    if cfg.nan_guard and self._agree(not finite):
                         result = self._nan_stop("observations or rewards from the env")
                         break
                     self.replay.add(obs, priv, actions, reward, done & ~time_outs, final_obs, final_priv)
                     self._observe(next_obs, next_priv)
                     ep_return += reward
                     ep_length += 1
-                    stats.add_episodes(ep_return, ep_length, done, info.get("episode"))
+                    stats.add_episodes(ep_return, ep_length, done, info.get("episode"), self.hook.pop_episode_log())
                     ep_return.masked_fill_(done, 0.0)
                     ep_length.masked_fill_(done, 0.0)
                     obs, priv = next_obs, next_priv
@@ -346,7 +213,7 @@ class Runner(RunClock):
                     with self._timed("update"):
                         metrics = agent.train_step(self.replay)
                     self.num_updates += self.agent_cfg.num_updates_per_step
-                    if cfg.nan_guard and self._agree(not _all_finite(*metrics.values())):
+                    if cfg.nan_guard and self._agree(not all_finite(*metrics.values())):
                         result = self._nan_stop(f"losses ({', '.join(metrics)})")
                         break
                     stats.add_metrics(metrics)
@@ -389,33 +256,6 @@ class Runner(RunClock):
             print(message)
         return RunResult(reason, self.global_step, path, message)
 
-    # ---------------------------------------------------------------- logging / progress
-    def _log(self, writer, bar, stats: _IntervalStats, wall: float, steps: int, updates: int, timers_before) -> None:
-        values = stats.pop_means()
-        wall = max(wall, 1e-9)
-        values["perf/env_steps_per_s"] = steps * self.env.num_envs / wall
-        values["perf/updates_per_s"] = updates / wall
-        loop = max(self.timers["loop"] - timers_before["loop"], 1e-9)
-        for name in ("env", "act", "update", "hook", "other"):
-            values[f"perf/share_{name}"] = (self.timers[name] - timers_before[name]) / loop
-        for key, value in values.items():
-            writer.add_scalar(key, value, self.global_step)
-        self.hook.on_log(writer, self.global_step)
-        self.last_log = values
-        if "rollout/episode_return" in values:
-            bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
-
-    def _progress_bar(self) -> tqdm:
-        disable = not self.run_cfg.progress_bar or not ddp.is_main()
-        if self.run_cfg.steps is not None:
-            return tqdm(total=self.run_cfg.steps, initial=self.global_step, unit="step", disable=disable)
-        return tqdm(total=math.ceil(self.run_cfg.seconds), initial=int(self.wall_seconds), unit="s", disable=disable)
-
-    def _advance_bar(self, bar: tqdm, start: float) -> None:
-        if self.run_cfg.steps is not None:
-            bar.update(self.global_step - bar.n)
-        else:
-            bar.update(max(0, int(self.wall_seconds + time.perf_counter() - start) - bar.n))
 
 
 def write_run_config(log_dir: Path, **sections) -> None:
@@ -423,54 +263,3 @@ def write_run_config(log_dir: Path, **sections) -> None:
     if ddp.is_main():
         payload = {"command": "gaitspan " + shlex.join(sys.argv[1:]), **sections}
         (Path(log_dir) / "config.json").write_text(json.dumps(payload, indent=2, default=str))
-
-
-class _NullWriter:
-    """TensorBoard writer of the ranks that do not log."""
-
-    def __getattr__(self, name):
-        return lambda *args, **kwargs: None
-
-
-def _all_finite(*tensors: torch.Tensor) -> bool:
-    return bool(torch.stack([torch.isfinite(t).all() for t in tensors]).all())
-
-
-class _IntervalStats:
-    """Accumulates episode results and update metrics on device between two log points."""
-
-    def __init__(self, device: torch.device) -> None:
-        self.device = device
-        self._reset()
-
-    def _reset(self) -> None:
-        zero = torch.zeros((), device=self.device)
-        self.return_sum, self.length_sum, self.count = zero.clone(), zero.clone(), zero.clone()
-        self.episode_info: dict[str, list] = defaultdict(list)
-        self.metric_sum: dict[str, torch.Tensor] = {}
-        self.metric_count: dict[str, int] = defaultdict(int)
-
-    def add_episodes(self, ep_return, ep_length, done, episode_info) -> None:
-        self.return_sum += (ep_return * done).sum()
-        self.length_sum += (ep_length * done).sum()
-        self.count += done.sum()
-        for key, value in (episode_info or {}).items():
-            self.episode_info[key].append(value)
-
-    def add_metrics(self, metrics: dict[str, torch.Tensor]) -> None:
-        for key, value in metrics.items():
-            self.metric_sum[key] = self.metric_sum.get(key, 0.0) + value
-            self.metric_count[key] += 1
-
-    def pop_means(self) -> dict[str, float]:
-        values: dict[str, float] = {}
-        count = float(self.count)
-        if count > 0:
-            values["rollout/episode_return"] = float(self.return_sum) / count
-            values["rollout/episode_length"] = float(self.length_sum) / count
-        for key, items in self.episode_info.items():
-            values[f"episode/{key}"] = sum(float(v) for v in items) / len(items)
-        for key, total in self.metric_sum.items():
-            values[f"train/{key}"] = float(total) / self.metric_count[key]
-        self._reset()
-        return values

@@ -1,0 +1,44 @@
+"""Per-term reward sums (per second) of a policy at fixed commanded speeds, under the growth objective.
+
+    python notes/probes/reward_terms_at_speed.py POLICY.pt [--speeds 0.5 1.0 2.0]
+Shows which terms pay and which cost at each speed (why a policy stops short of a fast command).
+"""
+import argparse
+import torch
+
+from gaitspan.config.eval import SweepConfig
+from gaitspan.config.rewards import HSlipConfig, TaskRewardConfig
+from gaitspan.eval.sweep import match_observation, sweep_env
+from gaitspan.policies.loading import load_policy
+from gaitspan.rewards.task import compute_reward
+
+p = argparse.ArgumentParser()
+p.add_argument("policy")
+p.add_argument("--speeds", type=float, nargs="+", default=[0.5, 1.0, 2.0])
+p.add_argument("--envs", type=int, default=8)
+p.add_argument("--seconds", type=float, default=10.0)
+p.add_argument("--relative-sigma", type=float, default=1.0)
+args = p.parse_args()
+torch.set_num_threads(1)
+cfg = SweepConfig(robot="g1_29dof", speeds=tuple(args.speeds), envs_per_speed=args.envs, seconds=args.seconds,
+                  nthread=1)
+env = sweep_env(cfg)
+env.cfg.rewards = TaskRewardConfig(hslip=HSlipConfig(), lin_vel_sigma_speed_ref=args.relative_sigma,
+                                   feet_phase_seed_gated=True)
+policy = load_policy(args.policy, env)
+match_observation(env, policy)
+command = torch.zeros(env.num_envs, 3)
+command[:, 0] = torch.tensor(args.speeds).repeat_interleave(args.envs)
+env.set_fixed_command(command)
+obs, _ = env.reset()
+steps = int(args.seconds / env.dt)
+with torch.no_grad():
+    for _ in range(steps):
+        obs, _, _, done, info = env.step(policy(obs))
+e = args.envs
+names = sorted(env.episode_sums)
+print("per-second reward by term (envs that fell restart their sums)")
+print(f"{'term':>22} " + " ".join(f"{v:>8.2f}" for v in args.speeds))
+for name in names:
+    buf = env.episode_sums[name] / (env.episode_step.float().clamp(min=1) * env.dt)
+    print(f"{name:>22} " + " ".join(f"{float(buf[i*e:(i+1)*e].mean()):8.3f}" for i in range(len(args.speeds))))
