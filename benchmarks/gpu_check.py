@@ -104,7 +104,7 @@ def env_rate(backend: str, num_envs: int, steps: int, robot: str, nthread: int =
 
 def parity(device: str, model, spec, steps: int = 50, substeps: int = 4) -> dict:
     """Max |difference| of base height and joint positions, Warp on ``device`` vs the CPU backend,
-    2 worlds, PD targets = default pose + 0.1 rad sinusoid (as tests/test_warp_backend.py)."""
+    2 worlds, PD targets = default pose + 0.1 rad sinusoid (as tests/sim/test_warp_backend.py)."""
     from gaitspan.sim.warp import WarpBackend
 
     n = 2

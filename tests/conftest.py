@@ -1,8 +1,104 @@
-"""Test-wide settings: no test may touch the network, so assets are never fetched on first use."""
+"""Test-wide settings and the fixtures several test folders share.
+
+No test may touch the network, so assets are never fetched on first use. Helper modules (toy_envs) live in
+tests/ and are imported by module name.
+"""
 
 import os
+import re
+import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+import torch
+
+from gaitspan.assets import find_asset
+from gaitspan.config.grow import Grow
+from gaitspan.envs.locomotion import LocomotionEnv
+from gaitspan.envs.observations import ObsLayout
+from gaitspan.policies.gaitspan_actor import GaitSpanActor
+from gaitspan.policies.seed import SeedPolicy
+from gaitspan.train.grow import actor_config, grow_env_config, load_seed
+
 os.environ.setdefault("GAITSPAN_AUTO_DOWNLOAD", "0")
 sys.path.insert(0, str(Path(__file__).parent))  # tests import their helpers (toy_envs) by module name
+
+G1_SEED = "seeds/holosoma/fastsac_g1_29dof.onnx"  # the released G1-29 seed, relative to the assets folder
+
+
+@pytest.fixture
+def single_thread():
+    """One intra-op thread for the test, restored after: tiny networks gain nothing from two, and the 2 cores
+    are shared. Modules opt in with `pytestmark = pytest.mark.usefixtures("single_thread")`."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="session")
+def g1_seed_path() -> Path:
+    """The released G1-29 seed (ONNX), found through gaitspan.assets (GAITSPAN_ASSETS)."""
+    return find_asset(G1_SEED)
+
+
+@pytest.fixture
+def g1_seed(g1_seed_path):
+    """A fresh SeedPolicy of the released G1-29 seed with the G1 observation layout (100 inputs)."""
+    return SeedPolicy.from_onnx(g1_seed_path, layout=ObsLayout.for_seed(29, 0.25, 0.05))
+
+
+@pytest.fixture(scope="session")
+def make_grow_setup():
+    """Builds what `gaitspan grow` trains, small: the G1 env (randomisation off), its seed and the composed
+    actor. Call as make_grow_setup(envs, residual_hidden_dims) -> (env, seed, actor)."""
+
+    def build(envs: int, residual_hidden_dims: tuple[int, ...]):
+        torch.set_num_threads(1)
+        cfg = Grow(envs=envs, threads=1).resolved()
+        actor_cfg = actor_config(cfg, residual_hidden_dims)
+        env_cfg = grow_env_config(cfg, actor_cfg.wave_scales)
+        env_cfg.randomization.enabled = False
+        env = LocomotionEnv(env_cfg)
+        seed = load_seed(None, env)
+        return env, seed, GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
+
+    return build
+
+
+@pytest.fixture(scope="session")
+def run_gaitspan():
+    """Runs `python -m gaitspan ARGS` as a user does, in a new process (GAITSPAN_ASSETS defaulting to
+    /work/shared, one OpenMP thread). Call as run_gaitspan(*args, cwd=folder) -> CompletedProcess."""
+
+    def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+        env = {**os.environ, "GAITSPAN_ASSETS": os.environ.get("GAITSPAN_ASSETS", "/work/shared"),
+               "OMP_NUM_THREADS": "1"}
+        return subprocess.run([sys.executable, "-m", "gaitspan", *args], cwd=cwd, env=env, capture_output=True,
+                              text=True, timeout=300)
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def help_entries():
+    """Reads tyro's boxed --help: help_entries(help_text) -> {"--flag": its help text} (an entry starts where
+    a line starts with --)."""
+
+    def entries_of(help_text: str) -> dict[str, str]:
+        entries: dict[str, list[str]] = {}
+        current = None
+        for raw in help_text.splitlines():
+            line = raw.strip().strip("│").strip()
+            if line.startswith("--"):
+                flag, _, rest = line.partition(" ")
+                current = flag.rstrip(",")
+                entries[current] = [rest]
+            elif current and line and not line.startswith(("╭", "╰", "─")):
+                entries[current].append(line)
+        # drop the metavar: the help text starts after a run of two spaces (or on the next line)
+        return {flag: re.split(r"\s{2,}", " ".join(parts).strip(), maxsplit=1)[-1]
+                for flag, parts in entries.items()}
+
+    return entries_of

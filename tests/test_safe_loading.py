@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import os
 import random
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -40,12 +38,6 @@ def write_malicious(path: Path, marker: Path) -> Path:
     return path
 
 
-def gaitspan(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "GAITSPAN_ASSETS": os.environ.get("GAITSPAN_ASSETS", "/work/shared"), "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "-m", "gaitspan", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300)
-
-
 def assert_one_error_line(stderr: str, *fragments: str) -> str:
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert "Traceback" not in stderr, stderr
@@ -70,14 +62,14 @@ ENTRY_POINTS = {
 
 
 @pytest.mark.parametrize("name", list(ENTRY_POINTS))
-def test_malicious_pickle_runs_nothing(name, tmp_path):
+def test_malicious_pickle_runs_nothing(name, tmp_path, run_gaitspan):
     marker = tmp_path / "pwned"
     evil = write_malicious(tmp_path / "evil_policy.pt", marker)
     run = tmp_path / "run"
     run.mkdir()
     write_malicious(run / "last.pt", marker)
     args = [a.format(evil=evil, run=run) for a in ENTRY_POINTS[name]]
-    result = gaitspan(*args, cwd=tmp_path)
+    result = run_gaitspan(*args, cwd=tmp_path)
     assert not marker.exists(), f"{name} executed the pickled command"
     assert result.returncode == 2, result.stderr
     file = run / "last.pt" if "{run}" in ENTRY_POINTS[name] else evil

@@ -18,6 +18,7 @@ from torch import nn
 
 from gaitspan.algos.networks import (
     ComposedActor,
+    action_box,
     DistributionalCritic,
     GaussianActor,
     polyak_update,
@@ -117,11 +118,8 @@ class FastSAC:
     ) -> None:
         self.cfg, self.device = cfg, torch.device(device)
         self.num_obs, self.num_priv_obs, self.num_actions = num_obs, num_priv_obs, num_actions
-        low = torch.full((num_actions,), -1.0) if action_low is None else torch.as_tensor(action_low).float()
-        high = torch.full((num_actions,), 1.0) if action_high is None else torch.as_tensor(action_high).float()
-        self.action_low, self.action_high = low.to(self.device), high.to(self.device)
-        self.action_scale = (self.action_high - self.action_low) / 2
-        self.action_bias = (self.action_high + self.action_low) / 2
+        self.action_low, self.action_high, self.action_scale, self.action_bias = action_box(
+            num_actions, action_low, action_high, self.device)
         self.symmetry = symmetry if cfg.use_symmetry else None
 
         self.actor = (

@@ -140,3 +140,13 @@ def polyak_update(target: Iterable[torch.Tensor], source: Iterable[torch.Tensor]
     """target <- (1 - tau) * target + tau * source, in place."""
     target_list, source_list = list(target), list(source)
     torch._foreach_lerp_(target_list, source_list, tau)
+
+
+def action_box(num_actions: int, low: torch.Tensor | None, high: torch.Tensor | None,
+               device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(low, high, scale, bias) of the action box on ``device``; [-1, 1] per joint where a side is not given.
+    A squashed action is bias + scale * tanh(u)."""
+    low_t = torch.full((num_actions,), -1.0) if low is None else torch.as_tensor(low).float()
+    high_t = torch.full((num_actions,), 1.0) if high is None else torch.as_tensor(high).float()
+    low_t, high_t = low_t.to(device), high_t.to(device)
+    return low_t, high_t, (high_t - low_t) / 2, (high_t + low_t) / 2

@@ -35,7 +35,7 @@ from dataclasses import dataclass, replace
 import torch
 from torch import nn
 
-from gaitspan.algos.networks import ComposedActor, GaussianActor, mlp
+from gaitspan.algos.networks import ComposedActor, GaussianActor, action_box, mlp
 from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.envs.vec_env import VecEnv
 
@@ -139,11 +139,8 @@ class PPO:
     ) -> None:
         self.cfg, self.device = cfg, torch.device(device)
         self.num_obs, self.num_priv_obs, self.num_actions = num_obs, num_priv_obs, num_actions
-        low = torch.full((num_actions,), -1.0) if action_low is None else torch.as_tensor(action_low).float()
-        high = torch.full((num_actions,), 1.0) if action_high is None else torch.as_tensor(action_high).float()
-        self.action_low, self.action_high = low.to(self.device), high.to(self.device)
-        self.action_scale = (self.action_high - self.action_low) / 2
-        self.action_bias = (self.action_high + self.action_low) / 2
+        self.action_low, self.action_high, self.action_scale, self.action_bias = action_box(
+            num_actions, action_low, action_high, self.device)
         self.actor = (actor if actor is not None else GaussianActor(
             num_obs, num_actions, cfg.actor_hidden_dims, cfg.actor_layer_norm)).to(self.device)
         self.composed = isinstance(self.actor, ComposedActor)

@@ -16,7 +16,7 @@ from gaitspan.config.robots import RobotName
 
 IN_DISTRIBUTION_MAX = 2.2  # m/s, the top of GaitSpan's training command range
 # Copies of gaitspan.eval.sim2sim.VARIANTS / DEFAULT_VARIANTS and gaitspan.eval.terrain.DEFAULT_TERRAINS, so
-# parsing the command line imports no simulator (tests/test_report.py checks they agree).
+# parsing the command line imports no simulator (tests/eval/test_report.py checks they agree).
 SimVariantName = Literal["rl-ready", "rl-ready-1ms", "official", "official-cg-elliptic", "official-noslip"]
 DEFAULT_VARIANTS: tuple[str, ...] = ("rl-ready", "official", "official-cg-elliptic")
 DEFAULT_TERRAINS: tuple[str, ...] = (

@@ -28,7 +28,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def preset_help(name: str) -> str:
-    """'cpu: X, paper: Y' as each field's help spells it (tests/test_composition.py checks they agree)."""
+    """'cpu: X, paper: Y' as each field's help spells it (tests/policies/test_composition.py checks they agree)."""
     return ", ".join(f"{preset}: {values[name]}" for preset, values in PRESETS.items())
 
 
@@ -94,6 +94,9 @@ class Grow:
     """PPO exploration noise: relative to the residual's bound (grows with speed) or in absolute raw units."""
     ppo_noise_log_std: float | None = None
     """PPO initial log of the noise std (None: -2.0, i.e. 0.135 x the bound or raw units)."""
+    ppo_desired_kl: float | None = None
+    """PPO target KL of the adaptive learning rate (None: rsl_rl's 0.01). The policy's drift away from the seed
+    is bounded by it: measured on 2 cores, the lr sits at 1-2e-5 with KL 0.013 and the residual grows linearly."""
     actor_warmup_updates: int | None = None
     """FastSAC critic-only updates before the actor moves (paper: 0, cpu: 300)."""
     residual_range: float | None = None

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.errors import GaitSpanError
 from gaitspan.eval.metrics import Rollout, summarize
-from gaitspan.eval.sweep import SweepConfig, match_observation, sweep_env
+from gaitspan.eval.sweep import SweepConfig, match_observation, record_step, sweep_env
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 StepHook = Callable[[int, LocomotionEnv], None]
@@ -96,7 +96,7 @@ def run_ramp(
     start[:, 0] = cfg.start_speed
     env.set_fixed_command(start)  # what a fallen env restarts with; overwritten at the next step
     obs, _ = env.reset()
-    rec = {k: [] for k in ("cmd", "base_lin_vel", "contact", "torque", "dof_vel", "fallen", "foot_pos")}
+    rec: dict[str, list[torch.Tensor]] = {"cmd": []}
     fallen = torch.zeros(n, dtype=torch.bool)
     for t in tqdm(range(steps), desc="ramp", disable=not progress, leave=False):
         acting = env.command.clone()
@@ -105,14 +105,8 @@ def run_ramp(
         env.command[:, 1:] = 0.0
         obs, _, _, _, info = env.step(action)
         fallen |= info["fell"]
-        k = env._kin
         rec["cmd"].append(acting)
-        rec["base_lin_vel"].append(k["base_lin_vel"].clone())
-        rec["contact"].append(env.foot_contact.clone())
-        rec["torque"].append(env.sim.actuator_force.float().clone())
-        rec["dof_vel"].append(k["dof_vel"].clone())
-        rec["foot_pos"].append(k["foot_pos"].clone())
-        rec["fallen"].append(fallen.clone())
+        record_step(rec, env, fallen)
         if on_step is not None:
             on_step(t, env)
     arrays = {name: torch.stack(v).numpy() for name, v in rec.items()}

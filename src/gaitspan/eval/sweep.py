@@ -46,6 +46,15 @@ def sweep_env(cfg: SweepConfig, model: mujoco.MjModel | None = None) -> Locomoti
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
 
+def record_step(rec: dict[str, list[torch.Tensor]], env: LocomotionEnv, fallen: torch.Tensor) -> None:
+    """Append this step's values of what the metrics read (gaitspan.eval.metrics.Rollout) to ``rec``."""
+    k = env._kin
+    for name, value in (("base_lin_vel", k["base_lin_vel"]), ("contact", env.foot_contact),
+                        ("torque", env.sim.actuator_force.float()), ("dof_vel", k["dof_vel"]),
+                        ("foot_pos", k["foot_pos"]), ("fallen", fallen)):
+        rec.setdefault(name, []).append(value.clone())
+
+
 def match_observation(env: LocomotionEnv, policy) -> None:
     """A GaitSpan policy observes the GaitWave phase block of its scales; seeds observe none."""
     env.set_wave_scales(tuple(getattr(policy, "wave_scales", ())))
@@ -65,18 +74,12 @@ def run_sweep(policy: Policy, cfg: SweepConfig, env: LocomotionEnv | None = None
     steps = int(round(cfg.seconds / env.dt))
     if steps <= int(round(cfg.warmup_s / env.dt)):
         raise GaitSpanError(f"a {cfg.seconds:g} s sweep leaves nothing to measure after its {cfg.warmup_s:g} s warm-up")
-    rec = {k: [] for k in ("base_lin_vel", "contact", "torque", "dof_vel", "fallen", "foot_pos")}
+    rec: dict[str, list[torch.Tensor]] = {}
     fallen = torch.zeros(env.num_envs, dtype=torch.bool)
     for _ in tqdm(range(steps), desc="eval", disable=not progress, leave=False):
         obs, _, _, done, info = env.step(policy(obs))
         fallen |= info["fell"]
-        k = env._kin
-        rec["base_lin_vel"].append(k["base_lin_vel"].clone())
-        rec["contact"].append(env.foot_contact.clone())
-        rec["torque"].append(env.sim.actuator_force.float().clone())
-        rec["dof_vel"].append(k["dof_vel"].clone())
-        rec["foot_pos"].append(k["foot_pos"].clone())
-        rec["fallen"].append(fallen.clone())
+        record_step(rec, env, fallen)
     arrays = {name: torch.stack(v).numpy() for name, v in rec.items()}
     cmd = np.broadcast_to(command.numpy(), (steps, env.num_envs, 3))
     results, rollouts = {}, {}

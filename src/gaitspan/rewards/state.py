@@ -163,7 +163,7 @@ def leg_lengths(root_pos: Tensor, knee_pos: Tensor, sole_pos: Tensor) -> Tensor:
 
     As the paper defines them. "Foot" is the sole centre (a point that moves with the ankle), not the ankle
     body's origin: hip -> knee and knee -> ankle joint are rigid links on these robots, so lengths between
-    joint origins barely change with the motion they should stand for (tests/test_virtual_legs.py).
+    joint origins barely change with the motion they should stand for (tests/rewards/test_virtual_legs.py).
     Positions may be in any common frame (world here).
     """
     root = root_pos.unsqueeze(1)

@@ -68,6 +68,8 @@ def _learner(cfg: Grow):
         ppo_cfg = dataclasses.replace(ppo_preset(cfg.preset), noise_reference=cfg.ppo_noise)
         if cfg.ppo_noise_log_std is not None:
             ppo_cfg.init_noise_log_std = cfg.ppo_noise_log_std
+        if cfg.ppo_desired_kl is not None:
+            ppo_cfg.desired_kl = cfg.ppo_desired_kl
         return ppo_cfg, OnPolicyRunner
     from gaitspan.algos.fastsac import fastsac_preset
 

@@ -14,7 +14,7 @@ A run killed at any moment (kill -9, a machine restart) and resumed continues as
 checkpoint: networks, optimisers, buffer, step and clock (so curves and curriculum), RNG states and the env's
 state_dict (LocomotionEnv: curriculum progress and its own generator). The one difference from an
 uninterrupted run: every learn() call starts with env.reset(), so the physics state is not resumed and all
-episodes restart at the resume point (an episode restart, as after a fall; tests/test_resume.py shows the
+episodes restart at the resume point (an episode restart, as after a fall; tests/train/test_resume.py shows the
 resumed run ending where the uninterrupted one does, within noise).
 """
 

@@ -8,11 +8,10 @@ from pathlib import Path
 
 import torch
 
-from gaitspan.assets import find_asset
 from gaitspan.config.eval import SweepConfig
 from gaitspan.eval.summary import format_summary, grow_summary
 
-ZOO = Path(__file__).resolve().parents[1] / "zoo" / "g1_29dof_gaitspan_cpu" / "policy.pt"
+ZOO = Path(__file__).resolve().parents[2] / "zoo" / "g1_29dof_gaitspan_cpu" / "policy.pt"
 
 
 def _rows(text: str) -> dict[float, list[str]]:
@@ -36,10 +35,10 @@ def test_table_rows_hold_each_policys_numbers():
     assert "gaitspan eval --robot g1_29dof --policy grown=runs/grow/policy.pt seed=seed.onnx --speeds 0.5 2" in text
 
 
-def test_one_policy_against_itself_reads_the_same_both_ways():
+def test_one_policy_against_itself_reads_the_same_both_ways(g1_seed_path):
     """Grown and seed meet the same robots, pushes and commands: one policy in both columns gives equal rows."""
     torch.set_num_threads(1)
-    seed = find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")
+    seed = g1_seed_path
     text = grow_summary("g1_29dof", seed, seed, speeds=(0.5, 1.0), envs=2, seconds=2.0, threads=1)
     rows = _rows(text)
     assert sorted(rows) == [0.5, 1.0]
@@ -48,9 +47,9 @@ def test_one_policy_against_itself_reads_the_same_both_ways():
         assert 0.0 < float(grown_v) < 1.5  # it walks forward
 
 
-def test_grow_summary_of_the_zoo_policy():
+def test_grow_summary_of_the_zoo_policy(g1_seed_path):
     torch.set_num_threads(1)
-    seed = find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")
+    seed = g1_seed_path
     text = grow_summary("g1_29dof", ZOO, seed, speeds=(1.0,), envs=1, seconds=2.0, threads=1)
     (grown_v, seed_v, grown_falls, seed_falls), = _rows(text).values()
     assert 0.0 < float(grown_v) < 1.5 and 0.0 < float(seed_v) < 1.5  # both walk forward at 1 m/s

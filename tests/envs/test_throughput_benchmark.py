@@ -8,7 +8,7 @@ import torch
 
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "env_throughput.py"
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "env_throughput.py"
 
 
 def _bench():

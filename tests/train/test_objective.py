@@ -22,7 +22,7 @@ from gaitspan.train.onpolicy_runner import OnPolicyRunner
 from gaitspan.train.runner import RunConfig, Runner
 
 # r_total per step (5 steps x 4 envs), recorded with the pre-refactor code (the env's reward, then
-# train.objective.SelfAnchorHook subtracting dt * L_SA) by `python tests/test_objective.py`.
+# train.objective.SelfAnchorHook subtracting dt * L_SA) by `PYTHONPATH=tests python tests/train/test_objective.py`.
 RECORDED_TOTAL = [
     [0.021031226962804794, -0.020964592695236206, -0.0057064746506512165, 0.0027992455288767815],
     [-0.03397461026906967, 0.0073848264291882515, -0.011629054322838783, -0.0383378304541111],

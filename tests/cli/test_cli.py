@@ -30,27 +30,11 @@ def test_parsing_imports_no_simulator_and_no_torch():
     assert done.stdout.strip() == "[]"
 
 
-def _entries(help_text: str) -> dict[str, str]:
-    """--flag -> its help text, from tyro's boxed help (an entry starts where a line starts with --)."""
-    entries: dict[str, list[str]] = {}
-    current = None
-    for raw in help_text.splitlines():
-        line = raw.strip().strip("│").strip()
-        if line.startswith("--"):
-            flag, _, rest = line.partition(" ")
-            current = flag.rstrip(",")
-            entries[current] = [rest]
-        elif current and line and not line.startswith(("╭", "╰", "─")):
-            entries[current].append(line)
-    # drop the metavar: the help text starts after a run of two spaces (or on the next line)
-    return {flag: re.split(r"\s{2,}", " ".join(parts).strip(), maxsplit=1)[-1] for flag, parts in entries.items()}
-
-
 @pytest.mark.parametrize("command", ["eval", "report", "train-seed", "grow", "play", "export", "curve", "assets"])
-def test_every_option_has_its_own_help(command):
+def test_every_option_has_its_own_help(command, help_entries):
     done = _run("-m", "gaitspan", command, "--help")
     assert done.returncode == 0, done.stderr
-    entries = _entries(done.stdout)
+    entries = help_entries(done.stdout)
     assert entries
     for flag, text in entries.items():
         assert not text.startswith(("(default", "(required")), (flag, text)  # an option without help
@@ -59,9 +43,9 @@ def test_every_option_has_its_own_help(command):
         assert tuple(choices) == ROBOT_NAMES
 
 
-def test_threads_options_are_documented():
+def test_threads_options_are_documented(help_entries):
     done = _run("-m", "gaitspan", "train-seed", "--help")
-    entries = _entries(done.stdout)
+    entries = help_entries(done.stdout)
     assert "Physics threads" in entries["--threads"] and "Torch intra-op threads" in entries["--torch-threads"]
 
 

@@ -6,14 +6,11 @@ import json
 
 import torch
 
-from gaitspan.assets import find_asset
 from gaitspan.cli import main
-from gaitspan.envs.observations import ObsLayout
 from gaitspan.policies.gaitspan_actor import load_gaitspan_policy
-from gaitspan.policies.seed import SeedPolicy
 
 
-def test_grow_then_eval(tmp_path):
+def test_grow_then_eval(tmp_path, g1_seed):
     torch.set_num_threads(1)
     run = tmp_path / "grow"
     code = main(["grow", "--robot", "g1_29dof", "--steps", "40", "--seconds", "None", "--envs", "4", "--threads", "1",
@@ -23,9 +20,7 @@ def test_grow_then_eval(tmp_path):
     assert config["grow"]["ablation"] == "full" and config["env"]["wave_scales"] == [1.0, 1.25, 1.5, 2.0]
 
     grown = load_gaitspan_policy(torch.load(run / "policy.pt", weights_only=True))
-    seed = SeedPolicy.from_onnx(find_asset("seeds/holosoma/fastsac_g1_29dof.onnx"),
-                                layout=ObsLayout.for_seed(29, 0.25, 0.05))
-    before, after = seed.state_dict(), grown.actor.seed.state_dict()
+    before, after = g1_seed.state_dict(), grown.actor.seed.state_dict()
     assert before.keys() == after.keys()
     assert all(torch.equal(before[k], after[k]) for k in before)  # the frozen seed never moved
     trained = torch.load(run / "last.pt", weights_only=True)["agent"]

@@ -29,14 +29,7 @@ from gaitspan.train.runner import CHECKPOINT_NAME, REPLAY_NAME, RunConfig, Runne
 
 NUM_ENVS = 8
 HALF = 40  # steps before the interruption; the buffer (30 steps) has wrapped by then
-
-
-@pytest.fixture(autouse=True)
-def single_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
 
 
 def tiny_cfg():
@@ -291,7 +284,7 @@ cfg = dataclasses.replace(fastsac_preset("cpu"), actor_hidden_dims=(32, 32), cri
                           batch_size=64, buffer_size_per_env=30)
 run = RunConfig(steps=steps, resume=resume, checkpoint_every_minutes=1 / 60, progress_bar=False)
 Runner(PointMassReach(8), cfg, run, folder).learn()
-""".format(tests=str(Path(__file__).parent))
+""".format(tests=str(Path(__file__).resolve().parents[1]))  # tests/, where toy_envs lives
 
 
 def test_a_run_killed_with_sigkill_resumes_in_a_new_process(tmp_path):

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 import torch
 
-from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.eval.metrics import Rollout
 from gaitspan.eval.ramp import (
@@ -38,8 +37,6 @@ from gaitspan.eval.terrain import (
 )
 from gaitspan.policies.loading import load_policy
 from gaitspan.robots import get_robot
-
-SEED = "seeds/holosoma/fastsac_g1_29dof.onnx"
 
 
 # ----------------------------------------------------------------------------- ramp
@@ -179,7 +176,7 @@ class WithCoefficients(torch.nn.Module):
         return torch.cat([1 - 0.2 * s, 0.1 * s, 0.05 * s, 0.02 * s], dim=1)
 
 
-def test_report_is_one_offline_html_page(tmp_path, monkeypatch):
+def test_report_is_one_offline_html_page(tmp_path, monkeypatch, g1_seed_path):
     torch.set_num_threads(1)
     import gaitspan.policies.loading as loading
 
@@ -187,7 +184,7 @@ def test_report_is_one_offline_html_page(tmp_path, monkeypatch):
     sweep = SweepConfig(speeds=(0.5, 2.5), envs_per_speed=1, seconds=3.0, warmup_s=1.0, randomization=False, nthread=1)
     cfg = ReportConfig(sweep=sweep, ramp_seconds=3.0, contact_window_s=1.0, terrains=("flat", "slope:5"),
                        terrain_speeds=(0.5,))
-    seed = find_asset(SEED)
+    seed = g1_seed_path
     page = write_report([("seed", seed)], cfg, tmp_path, "gaitspan report --policy seed=...", progress=False)
     text = page.read_text()
     pngs = sorted((tmp_path / "figures").glob("*.png"))
@@ -232,7 +229,7 @@ def test_cli_defaults_match_the_library():
     assert get_args(light.SimVariantName) == tuple(sim2sim.VARIANTS)
 
 
-def test_report_cli_rejects_bad_terrain_in_one_line(capsys):
-    assert main(["report", "--policy", str(find_asset(SEED)), "--terrains", "lava:3"]) == 2
+def test_report_cli_rejects_bad_terrain_in_one_line(capsys, g1_seed_path):
+    assert main(["report", "--policy", str(g1_seed_path), "--terrains", "lava:3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "lava" in err[0]

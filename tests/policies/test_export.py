@@ -9,7 +9,6 @@ import onnx
 import onnxruntime as ort
 import torch
 
-from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
 from gaitspan.policies.gaitspan_actor import (
@@ -19,8 +18,6 @@ from gaitspan.policies.gaitspan_actor import (
 )
 from gaitspan.policies.loading import load_policy
 from gaitspan.policies.seed import MLPSpec, SeedPolicy, save_seed_checkpoint
-
-SEED = "seeds/holosoma/fastsac_g1_29dof.onnx"
 
 
 def _observations(env: LocomotionEnv, steps: int = 20) -> torch.Tensor:
@@ -52,8 +49,8 @@ def _roundtrip(tmp_path, policy_path, robot, wave_scales=()):
     return meta
 
 
-def test_export_released_seed(tmp_path):
-    _roundtrip(tmp_path, find_asset(SEED), "g1_29dof")
+def test_export_released_seed(tmp_path, g1_seed_path):
+    _roundtrip(tmp_path, g1_seed_path, "g1_29dof")
 
 
 def test_export_project_seed(tmp_path):
@@ -77,16 +74,16 @@ def test_export_project_seed(tmp_path):
     _roundtrip(tmp_path, path, "g1_23dof")
 
 
-def test_export_grown_policy_one_graph(tmp_path):
+def test_export_grown_policy_one_graph(tmp_path, g1_seed_path):
     cfg = GaitSpanActorConfig(residual_hidden_dims=(32, 16), residual_range=1.0)
     env = LocomotionEnv(EnvConfig(robot="g1_29dof", num_envs=1, nthread=1, wave_scales=cfg.wave_scales))
-    seed = SeedPolicy.from_onnx(find_asset(SEED), layout=env.layout)
+    seed = SeedPolicy.from_onnx(g1_seed_path, layout=env.layout)
     actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, cfg)
     with torch.no_grad():  # a residual and memory that are not at their initial values
         for p in actor.parameters():
             p.add_(0.05 * torch.randn_like(p))
     low, high = env.action_bounds
-    payload = gaitspan_payload(actor, None, (low, high), seed_file=find_asset(SEED))
+    payload = gaitspan_payload(actor, None, (low, high), seed_file=g1_seed_path)
     payload["env"] = {"wave_scales": list(cfg.wave_scales)}
     path = tmp_path / "grown.pt"
     torch.save(payload, path)
@@ -94,6 +91,6 @@ def test_export_grown_policy_one_graph(tmp_path):
     assert "wave_phase" in meta["obs_layout"]
 
 
-def test_export_rejects_another_robots_policy(tmp_path, capsys):
-    assert main(["export", "--policy", str(find_asset(SEED)), "--robot", "t1_29dof", "--out", str(tmp_path / "x.onnx")]) == 2
+def test_export_rejects_another_robots_policy(tmp_path, capsys, g1_seed_path):
+    assert main(["export", "--policy", str(g1_seed_path), "--robot", "t1_29dof", "--out", str(tmp_path / "x.onnx")]) == 2
     assert "t1_29dof" in capsys.readouterr().err

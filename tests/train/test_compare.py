@@ -13,9 +13,7 @@ import torch
 
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig
 from gaitspan.algos.replay import TransitionBatch
-from gaitspan.assets import find_asset
 from gaitspan.config.compare import GROUPS, METHOD_NAMES
-from gaitspan.envs.observations import ObsLayout
 from gaitspan.policies.baselines import (
     BaselinePolicy,
     FinetuneActor,
@@ -28,20 +26,14 @@ from gaitspan.policies.baselines import (
     load_baseline_policy,
     multi_experts_payload,
 )
-from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train.baselines import EnergyPenalty, budget_reached, budget_spent, mark_budget
 
 LOW, HIGH = torch.full((29,), -4.0), torch.full((29,), 4.0)
 
 
-def _seed() -> SeedPolicy:
-    path = find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")
-    return SeedPolicy.from_onnx(path, layout=ObsLayout.for_seed(29, 0.25, 0.05))
-
-
-def test_finetune_actor_is_the_seed_at_init_and_trainable():
+def test_finetune_actor_is_the_seed_at_init_and_trainable(g1_seed):
     torch.manual_seed(0)
-    seed = _seed()
+    seed = g1_seed
     net = TrainableMLP.from_frozen(seed.actor)
     obs = torch.randn(64, 100)
     assert torch.allclose(net(obs), seed(obs), atol=1e-5)
@@ -63,9 +55,9 @@ def _batch(num_obs: int, n: int = 32) -> TransitionBatch:
                            next_obs=torch.randn(n, num_obs), next_priv_obs=torch.randn(n, num_obs + 2))
 
 
-def test_trainable_bases_move_under_fastsac():
+def test_trainable_bases_move_under_fastsac(g1_seed):
     torch.manual_seed(0)
-    finetune = FinetuneActor(TrainableMLP.from_frozen(_seed().actor))
+    finetune = FinetuneActor(TrainableMLP.from_frozen(g1_seed.actor))
     residual = ScratchResidualActor(ScratchResidualConfig(obs_dim=100, action_dim=29, hidden_dims=(16,),
                                                           residual_range=0.5, residual_range_run=4.0), LOW, HIGH)
     for actor, base in ((finetune, finetune.net.layers[0].weight), (residual, residual.base[-1].weight)):
@@ -209,13 +201,11 @@ def test_baseline_files_load_with_weights_only(tmp_path, kind):
     assert _read_checkpoint(tmp_path / "p.pt")["kind"] == kind  # plain data: weights_only=True reads it
 
 
-def test_every_compare_option_has_its_own_help():
-    from test_cli import _entries
-
+def test_every_compare_option_has_its_own_help(help_entries):
     done = subprocess.run([sys.executable, "-m", "gaitspan", "compare", "--help"], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr
-    entries = _entries(done.stdout)
+    entries = help_entries(done.stdout)
     assert {"--methods", "--budget-seconds", "--steps", "--eval-envs", "--speeds", "--out"} <= set(entries)
     for flag, text in entries.items():
         assert not text.startswith(("(default", "(required")), (flag, text)

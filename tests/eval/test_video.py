@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.eval.video import RenderUnavailableError, ensure_headless_gl, overlay_text
 
@@ -27,11 +26,11 @@ def test_overlay_writes_light_text_top_left():
     assert top.max() == 255 and bottom.max() == 0
 
 
-def test_play_writes_an_mp4_of_a_moving_robot(gl, tmp_path):
+def test_play_writes_an_mp4_of_a_moving_robot(gl, tmp_path, g1_seed_path):
     ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="video encoding needs imageio-ffmpeg")
     torch.set_num_threads(1)
     out = tmp_path / "run.mp4"
-    code = main(["play", "--policy", str(find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")), "--speed-ramp", "0:1",
+    code = main(["play", "--policy", str(g1_seed_path), "--speed-ramp", "0:1",
                  "--seconds", "1.6", "--width", "160", "--height", "120", "--fps", "5", "--out", str(out)])
     assert code == 0
     reader = ffmpeg.read_frames(str(out))

@@ -54,12 +54,7 @@ def in_distribution_obs(path: Path, n: int, seed: int = 0) -> np.ndarray:
     return (mean + std * np.random.default_rng(seed).standard_normal((n, mean.shape[-1]))).astype(np.float32)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
 
 
 # ------------------------------------------------------------------------------------------- released seeds

@@ -8,7 +8,6 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from gaitspan.assets import MissingAssetError, find_asset
 from gaitspan.envs.gait import (
     GaitClock,
     mirror_wave_phase_features,
@@ -27,14 +26,7 @@ from gaitspan.policies.seed import MLPSpec, ObsLayout, SeedPolicy, save_seed_che
 
 SCALES = (1.0, 1.25, 1.5, 2.0)
 PI = math.pi
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
 
 
 # ------------------------------------------------------------------------------------ phase accumulators
@@ -171,20 +163,7 @@ def test_memory_reduces_to_coarse_bins_at_their_centres():
 
 
 # --------------------------------------------------------------------------------------- the actor
-G1_LAYOUT = ObsLayout.for_seed(29, 0.25, 0.05)
-
-
-@pytest.fixture(scope="module")
-def g1_seed_path():
-    try:
-        return find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")
-    except MissingAssetError as err:
-        pytest.skip(str(err))
-
-
-@pytest.fixture
-def g1_seed(g1_seed_path):
-    return SeedPolicy.from_onnx(g1_seed_path, layout=G1_LAYOUT)
+G1_LAYOUT = ObsLayout.for_seed(29, 0.25, 0.05)  # as conftest loads g1_seed with
 
 
 def g1_obs_and_clock(n: int, scales=SCALES, vx=None, seed: int = 0):

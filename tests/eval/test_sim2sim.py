@@ -9,7 +9,6 @@ import mujoco
 import pytest
 import torch
 
-from gaitspan.assets import find_asset
 from gaitspan.cli import main
 from gaitspan.eval.sim2sim import (
     SimVariant,
@@ -22,9 +21,9 @@ from gaitspan.eval.sim2sim import (
 from gaitspan.eval.sweep import SweepConfig, sweep_env
 
 
-def test_released_g1_seed_walks_on_the_official_model_at_1ms(tmp_path):
+def test_released_g1_seed_walks_on_the_official_model_at_1ms(tmp_path, g1_seed_path):
     torch.set_num_threads(1)
-    seed = find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")
+    seed = g1_seed_path
     out = tmp_path / "eval"
     code = main(["eval", "--robot", "g1_29dof", "--policy", str(seed), "--speeds", "0.5", "--envs", "1",
                  "--seconds", "6", "--warmup", "2", "--threads", "1", "--no-randomization",
@@ -73,10 +72,10 @@ def test_timestep_must_divide_the_control_period():
         sweep_env(SweepConfig(speeds=(0.5,), envs_per_speed=1, nthread=1), model=model)
 
 
-def test_unknown_variant_is_one_line(capsys):
+def test_unknown_variant_is_one_line(capsys, g1_seed_path):
     with pytest.raises(UnknownSimVariantError):
         get_variant("bullet")
-    seed = find_asset("seeds/holosoma/fastsac_g1_29dof.onnx")
+    seed = g1_seed_path
     assert main(["report", "--policy", str(seed), "--sim2sim", "bullet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bullet" in err[0] and "official" in err[0]

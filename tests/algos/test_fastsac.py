@@ -23,15 +23,7 @@ from gaitspan.algos.symmetry import SymmetryAugmenter
 from gaitspan.train.runner import RunConfig, Runner
 
 SUPPORT = torch.linspace(-20.0, 20.0, 101)  # paper support: atoms 0.4 apart, atom 50 is 0
-
-
-@pytest.fixture(autouse=True)
-def single_thread():
-    """One intra-op thread: tiny networks gain nothing from two, and the 2 cores are shared."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
 
 
 def tiny_cfg(**overrides) -> FastSACConfig:

@@ -11,7 +11,7 @@ import torch
 from gaitspan.eval import figures
 from gaitspan.eval.report import embedded_seed, with_seeds
 
-SEED = Path(__file__).resolve().parents[1] / "zoo" / "g1_23dof_seed_cpu" / "seed.onnx"
+SEED = Path(__file__).resolve().parents[2] / "zoo" / "g1_23dof_seed_cpu" / "seed.onnx"
 
 
 def _grown_payload(tmp_path: Path, seed_bytes: bytes) -> Path:

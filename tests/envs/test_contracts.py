@@ -7,26 +7,18 @@ import torch
 from toy_envs import PointMassReach
 
 from gaitspan.config.env import EnvConfig
-from gaitspan.config.grow import Grow
 from gaitspan.envs.gait import scaled_phases, wave_phase_features
 from gaitspan.envs.locomotion import PRIVILEGED_TERMS, LocomotionEnv
 from gaitspan.envs.observations import ObsBlocks
 from gaitspan.envs.vec_env import MirroredEnv, VecEnv
-from gaitspan.policies.gaitspan_actor import GaitSpanActor
-from gaitspan.train.grow import SeedWaveEnv, actor_config, grow_env_config, load_seed
+from gaitspan.train.grow import SeedWaveEnv
 
 SCALES = (1.0, 1.25, 1.5, 2.0)
 
 
 @pytest.fixture(scope="module")
-def wrapped():
-    torch.set_num_threads(1)
-    cfg = Grow(envs=3, threads=1).resolved()
-    actor_cfg = actor_config(cfg, (16,))
-    env_cfg = grow_env_config(cfg, actor_cfg.wave_scales)
-    env_cfg.randomization.enabled = False
-    env = LocomotionEnv(env_cfg)
-    actor = GaitSpanActor(load_seed(None, env), env.layout, env.num_obs, env.num_actions, actor_cfg)
+def wrapped(make_grow_setup):
+    env, _, actor = make_grow_setup(envs=3, residual_hidden_dims=(16,))
     return SeedWaveEnv(env, actor)
 
 

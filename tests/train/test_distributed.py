@@ -18,7 +18,7 @@ import torch
 
 from gaitspan.train import distributed as ddp
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]  # tests/, where toy_envs lives
 
 SCRIPT = textwrap.dedent(
     """

@@ -2,25 +2,20 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
-SEED = Path(os.environ.get("GAITSPAN_ASSETS", "/work/shared")) / "seeds/holosoma/fastsac_g1_29dof.onnx"
 QUICK = ["--steps", "1", "--envs", "2", "--threads", "1"]  # should a bad grow input get through, it ends at once
 
-# (id, argv with {text} = a text file named .onnx and {tmp} = a fresh folder, what the line must name)
+# (id, argv with {seed} = the released G1 seed, {text} = a text file named .onnx and {tmp} = a fresh folder,
+# what the line must name)
 CASES = [
-    ("eval-envs-0", ["eval", "--policy", str(SEED), "--envs", "0"], "--envs"),
-    ("eval-envs-negative", ["eval", "--policy", str(SEED), "--envs", "-3"], "--envs"),
+    ("eval-envs-0", ["eval", "--policy", "{seed}", "--envs", "0"], "--envs"),
+    ("eval-envs-negative", ["eval", "--policy", "{seed}", "--envs", "-3"], "--envs"),
     ("grow-envs-0", ["grow", "--envs", "0", "--out", "{tmp}"], "--envs"),
-    ("eval-seconds-negative", ["eval", "--policy", str(SEED), "--seconds", "-5"], "--seconds"),
-    ("eval-seconds-within-warmup", ["eval", "--policy", str(SEED), "--seconds", "3"], "warm-up"),
+    ("eval-seconds-negative", ["eval", "--policy", "{seed}", "--seconds", "-5"], "--seconds"),
+    ("eval-seconds-within-warmup", ["eval", "--policy", "{seed}", "--seconds", "3"], "warm-up"),
     ("grow-seconds-negative", ["grow", "--seconds", "-5", "--out", "{tmp}"], "--seconds"),
-    ("eval-warmup-negative", ["eval", "--policy", str(SEED), "--warmup", "-1"], "--warmup"),
+    ("eval-warmup-negative", ["eval", "--policy", "{seed}", "--warmup", "-1"], "--warmup"),
     ("grow-no-budget", ["grow", "--seconds", "None", "--steps", "None", "--out", "{tmp}"], "--steps"),
     ("grow-missing-seed", ["grow", "--seed-policy", "{tmp}/nope.onnx", "--out", "{tmp}"], "nope.onnx"),
     ("eval-missing-policy", ["eval", "--policy", "grown={tmp}/nope.pt"], "nope.pt"),
@@ -28,21 +23,19 @@ CASES = [
                         "--speeds", "0.5", "--threads", "1", "--out", "{tmp}"], "text.onnx"),
     ("grow-text-onnx", ["grow", "--seed-policy", "{text}", *QUICK, "--out", "{tmp}"], "text.onnx"),
     ("export-text-onnx", ["export", "--policy", "{text}", "--out", "{tmp}/x.onnx"], "text.onnx"),
-    ("unknown-robot", ["eval", "--policy", str(SEED), "--robot", "g2_7dof"], "g1_29dof"),
-    ("not-a-number", ["eval", "--policy", str(SEED), "--envs", "many"], "--envs"),
-    ("unknown-sim", ["report", "--policy", str(SEED), "--sim2sim", "bullet"], "official"),
+    ("unknown-robot", ["eval", "--policy", "{seed}", "--robot", "g2_7dof"], "g1_29dof"),
+    ("not-a-number", ["eval", "--policy", "{seed}", "--envs", "many"], "--envs"),
+    ("unknown-sim", ["report", "--policy", "{seed}", "--sim2sim", "bullet"], "official"),
     ("no-command", [], "eval"),
 ]
 
 
 @pytest.mark.parametrize("argv, names", [pytest.param(a, n, id=i) for i, a, n in CASES])
-def test_bad_input_is_one_line_and_exit_code_2(argv, names, tmp_path):
+def test_bad_input_is_one_line_and_exit_code_2(argv, names, tmp_path, g1_seed_path, run_gaitspan):
     text = tmp_path / "text.onnx"
     text.write_text("this is not an ONNX graph\n")
-    args = [a.format(text=text, tmp=tmp_path) for a in argv]
-    env = {**os.environ, "GAITSPAN_ASSETS": os.environ.get("GAITSPAN_ASSETS", "/work/shared")}
-    done = subprocess.run([sys.executable, "-m", "gaitspan", *args], capture_output=True, text=True, env=env,
-                          timeout=300, cwd=tmp_path)
+    args = [a.format(seed=g1_seed_path, text=text, tmp=tmp_path) for a in argv]
+    done = run_gaitspan(*args, cwd=tmp_path)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr

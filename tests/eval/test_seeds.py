@@ -31,8 +31,8 @@ def test_released_seed_reproduces_reference(robot, tmp_path):
     assert (out / "metrics.csv").exists()
 
 
-def test_unknown_robot_is_one_line(capsys):
-    assert main(["eval", "--robot", "g2_7dof", "--policy", str(find_asset("seeds/holosoma/fastsac_g1_29dof.onnx"))]) == 2
+def test_unknown_robot_is_one_line(capsys, g1_seed_path):
+    assert main(["eval", "--robot", "g2_7dof", "--policy", str(g1_seed_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "g2_7dof" in err[0] and "g1_29dof" in err[0]
 

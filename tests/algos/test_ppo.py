@@ -17,12 +17,7 @@ from gaitspan.train.runner import CHECKPOINT_NAME, RunConfig
 from gaitspan.train.hooks import TrainingHook
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
 
 
 def tiny_cfg(**kw) -> PPOConfig:

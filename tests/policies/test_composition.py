@@ -10,10 +10,8 @@ import torch
 
 from gaitspan.config.grow import PRESETS, Grow, preset_help
 from gaitspan.config.rewards import AnchorConfig
-from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanPolicy, phase_schedule_weights
 from gaitspan.policies.gaitwave import CoefficientMemory, MemoryConfig
-from gaitspan.train.grow import actor_config, grow_env_config, load_seed
 from gaitspan.train.objective import GrowthObjective
 
 
@@ -78,16 +76,8 @@ def test_hardcoded_phase_schedule_follows_speed():
 
 # ------------------------------------------------------------------------------------------- composition
 @pytest.fixture(scope="module")
-def g1():
-    torch.set_num_threads(1)
-    cfg = Grow(envs=2, threads=1).resolved()
-    actor_cfg = actor_config(cfg, (64, 32))
-    env_cfg = grow_env_config(cfg, actor_cfg.wave_scales)
-    env_cfg.randomization.enabled = False
-    env = LocomotionEnv(env_cfg)
-    seed = load_seed(None, env)
-    actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
-    return env, seed, actor
+def g1(make_grow_setup):
+    return make_grow_setup(envs=2, residual_hidden_dims=(64, 32))
 
 
 def _walk(env, policy, speed: float, seconds: float) -> tuple[float, bool]:

@@ -10,7 +10,7 @@ import torch
 
 from gaitspan.train.snapshots import list_snapshots, read_snapshot, read_snapshot_train, write_snapshot
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _bench():

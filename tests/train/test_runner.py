@@ -19,15 +19,7 @@ from gaitspan.train.runner import (
 )
 
 NUM_ENVS = 16
-
-
-@pytest.fixture(autouse=True)
-def single_thread():
-    """One intra-op thread: tiny networks gain nothing from two, and the 2 cores are shared."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
 
 
 def tiny_cfg():
