@@ -145,7 +145,8 @@ def test_coefficients_and_the_running_residual_can_lengthen_the_hip_swing(g1):
         assert float(actor.forward_parts(run, run)["residual_scale"].min()) > 0.9 * r_run > 2.5 * 0.5
         walk = states.clone()
         walk[:, actor.command_columns[0]] = 0.5 * actor.command_obs_scale[0]
-        assert float(actor.forward_parts(walk, walk)["residual_scale"].max()) < 0.51
+        r_walk = PRESETS["cpu"]["residual_range"]
+        assert float(actor.forward_parts(walk, walk)["residual_scale"].max()) < r_walk + 0.01
 
 
 # -------------------------------------------------------------------------------------- SA pre-reset

@@ -32,7 +32,6 @@ import torch
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig
 from gaitspan.envs.vec_env import VecEnv
 from gaitspan.train import distributed as ddp
-from gaitspan.train.hooks import TrainingHook
 from gaitspan.errors import GaitSpanError
 from gaitspan.train.checkpoint import (
     CHECKPOINT_NAME,
@@ -41,7 +40,7 @@ from gaitspan.train.checkpoint import (
     save_checkpoint,
     seed_everything,
 )
-from gaitspan.train.runner_base import TIMERS, IntervalStats, RunClock, RunConfig, RunnerBase, RunResult, all_finite
+from gaitspan.train.runner_base import RunClock, RunConfig, RunnerBase, RunResult, done_flags, terminal_rows
 
 __all__ = ["CHECKPOINT_NAME", "NAN_CHECKPOINT_NAME", "REPLAY_NAME", "RunClock", "RunConfig", "RunResult", "Runner",
            "write_run_config"]
@@ -59,12 +58,7 @@ class Runner(RunnerBase):
         """``hook`` (a `train.hooks.TrainingHook`, optional) extends the loop without touching it: it may
         reshape each step's reward from policy outputs (GaitSpan's self-anchored terms) and log extras.
         ``on_step_end``: callables ``f(runner)`` after every step (e.g. policy snapshots)."""
-        if run_cfg.steps is None and run_cfg.seconds is None:
-            raise ValueError("RunConfig needs a budget: steps and/or seconds")
-        self.env, self.agent_cfg, self.run_cfg = env, agent_cfg, run_cfg
-        self.log_dir = Path(log_dir)
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.device = torch.device(env.device)
+        self._init_run(env, agent_cfg, run_cfg, log_dir)
         # Data parallel under torchrun: each rank its own envs and replay shard; rank 0 logs and checkpoints.
         self.distributed = ddp.is_distributed()
         seed_everything(ddp.rank_seed(run_cfg.seed))  # before building networks, so initial weights follow the seed
@@ -77,21 +71,9 @@ class Runner(RunnerBase):
                 self.agent.actor_optimizer, self.agent.critic_optimizer, self.agent.alpha_optimizer
             )
         self.replay = self.agent.make_replay_buffer(env.num_envs)
-        self.hook = hook if hook is not None else TrainingHook()
-        self.hook.bind(self.agent)
         self.on_step_end = list(on_step_end or [])  # callables f(runner) after every step (e.g. snapshots)
-        self.global_step = 0
-        self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
-        self._call_start: float | None = None  # start of the running learn() call
-        # Seconds spent per phase; "loop" is the wall-clock of the whole loop (the shares' denominator).
-        self.timers: dict[str, float] = {name: 0.0 for name in (*TIMERS, "loop")}
         self.num_updates = 0  # critic gradient steps in this process
-        self.last_log: dict[str, float] = {}
-        self.resumed_from: Path | None = None
-        if run_cfg.resume:
-            self._resume()
-        elif self.checkpoint_path.exists():
-            print(f"[runner] note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
+        self._start_run(hook)
 
     # ---------------------------------------------------------------- checkpoints (see RunCheckpoints)
     @property
@@ -149,113 +131,50 @@ class Runner(RunnerBase):
 
     # ---------------------------------------------------------------- helpers
     def _terminal_observations(self, info, next_obs, next_priv, done):
-        """Observations the transition really ended in: pre-reset ones for envs that ended, if given.
-        Accepts full (N, D) tensors or only the rows of the ended envs (K, D)."""
+        """Observations the transition really ended in: pre-reset ones for envs that ended, if given."""
         final = info.get("observations_next")
         if final is None:
             return next_obs, next_priv
-        final_obs, final_priv = final
-        if final_obs.shape[0] == next_obs.shape[0]:
-            return torch.where(done[:, None], final_obs, next_obs), torch.where(done[:, None], final_priv, next_priv)
-        obs, priv = next_obs.clone(), next_priv.clone()
-        obs[done], priv[done] = final_obs, final_priv
-        return obs, priv
+        return terminal_rows(final[0], next_obs, done), terminal_rows(final[1], next_priv, done)
 
     # ---------------------------------------------------------------- loop
     def learn(self) -> RunResult:
-        env, agent, cfg = self.env, self.agent, self.run_cfg
-        writer = self._writer()
-        num_envs = env.num_envs
-        ep_return = torch.zeros(num_envs, device=self.device)
-        ep_length = torch.zeros(num_envs, device=self.device)
-        stats = IntervalStats(self.device)
-        metrics: dict[str, torch.Tensor] = {}
-        start = last_checkpoint = last_log_time = time.perf_counter()
-        start_step = self.global_step
-        last_log_step, last_log_updates, last_log_timers = self.global_step, self.num_updates, dict(self.timers)
-        bar = self._progress_bar()
-        self._call_start = start
-        result: RunResult | None = None
-        obs, priv = env.reset()
-        self.hook.on_reset()
-        self._observe(obs, priv)
-        try:
-            while (reason := self._budget_reached(start)) is None:
+        agent = self.agent
+        with self._learning() as (run, obs, priv):
+            while self._budget_reached(run) is None:
                 loop_start = time.perf_counter()
-                if hasattr(env, "set_training_progress"):
-                    env.set_training_progress(self.training_progress(loop_start - start))
+                self._report_progress(loop_start - run.start)
                 with self._timed("act"):
                     actions = agent.explore(obs)
-                with self._timed("env"):
-                    next_obs, next_priv, reward, done, info = env.step(actions)
-                with self._timed("hook"):
-                    reward, hook_scalars = self.hook.on_step(obs, actions, next_obs, reward, done, info)
-                stats.add_metrics(hook_scalars)
+                next_obs, next_priv, reward, done, info = self._step_env(run, obs, actions)
                 with self._timed("other"):
-                    done = done.bool()
-                    time_outs = info.get("time_outs")
-                    time_outs = torch.zeros_like(done) if time_outs is None else time_outs.bool()
+                    done, time_outs = done_flags(done, info)
                     final_obs, final_priv = self._terminal_observations(info, next_obs, next_priv, done)
-                    finite = all_finite(next_obs, next_priv, reward, final_obs, final_priv)
-                    if cfg.nan_guard and self._agree(not finite):
-                        result = self._nan_stop("observations or rewards from the env")
+                    if self._guard_tripped(next_obs, next_priv, reward, final_obs, final_priv):
+                        run.result = self._nan_stop("observations or rewards from the env")
                         break
                     self.replay.add(obs, priv, actions, reward, done & ~time_outs, final_obs, final_priv)
                     self._observe(next_obs, next_priv)
-                    ep_return += reward
-                    ep_length += 1
-                    stats.add_episodes(ep_return, ep_length, done, info.get("episode"), self.hook.pop_episode_log())
-                    ep_return.masked_fill_(done, 0.0)
-                    ep_length.masked_fill_(done, 0.0)
+                    self._count_step(run, reward, done, info)
                     obs, priv = next_obs, next_priv
-                    self.global_step += 1
                 if self.replay.step > self.agent_cfg.learning_starts:
                     with self._timed("update"):
                         metrics = agent.train_step(self.replay)
                     self.num_updates += self.agent_cfg.num_updates_per_step
-                    if cfg.nan_guard and self._agree(not all_finite(*metrics.values())):
-                        result = self._nan_stop(f"losses ({', '.join(metrics)})")
+                    if self._guard_tripped(*metrics.values()):
+                        run.result = self._nan_stop(f"losses ({', '.join(metrics)})")
                         break
-                    stats.add_metrics(metrics)
-                now = time.perf_counter()
-                self.timers["loop"] += now - loop_start
-                if self.global_step - last_log_step >= cfg.log_every_steps:
-                    self._log(writer, bar, stats, now - last_log_time, self.global_step - last_log_step,
-                              self.num_updates - last_log_updates, last_log_timers)
-                    last_log_time, last_log_step, last_log_updates = now, self.global_step, self.num_updates
-                    last_log_timers = dict(self.timers)
-                if now - last_checkpoint >= 60.0 * cfg.checkpoint_every_minutes:
-                    self.save()
-                    last_checkpoint = now
-                self._advance_bar(bar, start)
+                    run.stats.add_metrics(metrics)
+                self._end_iteration(run, loop_start)
                 for callback in self.on_step_end:
                     callback(self)
-        except KeyboardInterrupt:
-            path = self.save()
-            result = RunResult("interrupted", self.global_step, path, f"[runner] interrupted; saved {path}")
-            print(result.message)
-        finally:
-            bar.close()
-            writer.close()
-        self.wall_seconds += time.perf_counter() - start
-        self._call_start = None
-        if result is not None:
-            return result
-        path = self.save()
-        elapsed = time.perf_counter() - start
-        message = (
-            f"[runner] done ({reason} budget) at global step {self.global_step} in {elapsed:.1f}s "
-            f"({self.wall_seconds:.1f}s over all calls); saved {path}"
-        )
-        if self.resumed_from and self.global_step == start_step:
-            message += " (the budget was already spent: pass a larger --seconds/--steps to train on)"
-        if self.distributed:
-            gap = max(ddp.max_divergence(m) for m in (agent.actor, agent.critic, agent.obs_normalizer))
-            message += f"; {ddp.world_size()} ranks, max parameter divergence {gap:.3g}"
-        if ddp.is_main():
-            print(message)
-        return RunResult(reason, self.global_step, path, message)
+        return self._finish(run)
 
+    def _finish_note(self) -> str:
+        if not self.distributed:
+            return ""
+        gap = max(ddp.max_divergence(m) for m in (self.agent.actor, self.agent.critic, self.agent.obs_normalizer))
+        return f"; {ddp.world_size()} ranks, max parameter divergence {gap:.3g}"
 
 
 def write_run_config(log_dir: Path, **sections) -> None:

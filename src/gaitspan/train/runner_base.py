@@ -1,6 +1,8 @@
-"""What both runners share: the run's config and result, its clock, and `RunnerBase` (budget check, NaN stop,
-TensorBoard logging, progress bar; save/resume from `train.checkpoint.RunCheckpoints`), plus the interval
-statistics they log. `train.runner.Runner` (FastSAC) and `train.onpolicy_runner.OnPolicyRunner` (PPO) build on it.
+"""What both runners share: the run's config and result, its clock, and `RunnerBase` (setup, budget check, NaN
+stop, a learn() call's scaffolding: env reset, TensorBoard logging, periodic checkpoints, progress bar, Ctrl-C,
+summary; save/resume from `train.checkpoint.RunCheckpoints`), plus the interval statistics they log and the
+per-step helpers (done flags, terminal observations). `train.runner.Runner` (FastSAC) and
+`train.onpolicy_runner.OnPolicyRunner` (PPO) build on it: their learn() is their algorithm's loop.
 """
 
 from __future__ import annotations
@@ -11,12 +13,14 @@ import time
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 from tqdm import tqdm
 
 from gaitspan.train import distributed as ddp
 from gaitspan.train.checkpoint import NAN_CHECKPOINT_NAME, RunCheckpoints
+from gaitspan.train.hooks import TrainingHook
 
 TIMERS = ("env", "act", "update", "hook", "other")  # the loop's timed phases; "loop" times the whole loop
 
@@ -82,13 +86,66 @@ class RunClock:
         return min(self._run_seconds(elapsed) / self.run_cfg.seconds, 1.0)
 
 
+@dataclass
+class _LoopState:
+    """One learn() call's bookkeeping, made by `RunnerBase._learning`."""
+
+    writer: Any  # SummaryWriter on rank 0, NullWriter elsewhere
+    bar: tqdm
+    stats: IntervalStats
+    ep_return: torch.Tensor  # running return and length of every env's episode
+    ep_length: torch.Tensor
+    start: float  # perf_counter at the call's start
+    start_step: int
+    last_checkpoint: float
+    last_log_time: float
+    last_log_step: int
+    last_log_updates: int
+    last_log_timers: dict[str, float]
+    reason: str | None = None  # the budget that ended the loop
+    result: RunResult | None = None  # how the loop stopped otherwise (NaN guard, interrupt)
+
+
 class RunnerBase(RunClock, RunCheckpoints):
     """What both runners share: the clock (`RunClock`), save/resume (`train.checkpoint.RunCheckpoints`), the
-    budget check, the NaN stop, TensorBoard logging and the progress bar. Expects their attributes and
-    ``last_log``."""
+    setup, the budget check, the NaN stop, a learn() call's scaffolding (`_learning`: reset, TensorBoard
+    logging, periodic checkpoints, progress bar, interrupt, summary) and the episode bookkeeping. A runner's
+    learn() is its algorithm's loop around these. Expects ``agent`` and ``num_updates`` (gradient steps)."""
 
     distributed = False  # data parallel under torchrun (FastSAC only)
 
+    # ---------------------------------------------------------------- setup
+    def _init_run(self, env, agent_cfg, run_cfg: RunConfig, log_dir: str | Path) -> None:
+        """Configs, log folder and device; first in __init__ (seed, then the agent, come next)."""
+        if run_cfg.steps is None and run_cfg.seconds is None:
+            raise ValueError("RunConfig needs a budget: steps and/or seconds")
+        self.env, self.agent_cfg, self.run_cfg = env, agent_cfg, run_cfg
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.device = torch.device(env.device)
+
+    def _start_run(self, hook) -> None:
+        """Hook, counters and clocks, then resume (run_cfg.resume); last in __init__, once the agent and what
+        the runner's checkpoint adds exist."""
+        self.hook = hook if hook is not None else TrainingHook()
+        self.hook.bind(self.agent)
+        self.global_step = 0  # vectorised env steps over all calls
+        self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
+        self._call_start: float | None = None  # start of the running learn() call
+        # Seconds spent per phase; "loop" is the wall-clock of the whole loop (the shares' denominator).
+        self.timers: dict[str, float] = {name: 0.0 for name in (*TIMERS, "loop")}
+        self.last_log: dict[str, float] = {}
+        self.resumed_from: Path | None = None
+        if self.run_cfg.resume:
+            self._resume()
+        elif self.checkpoint_path.exists():
+            print(f"{self.log_prefix} note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
+
+    def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
+        """Feed the agent's observation normalisers."""
+        self.agent.observe(obs, priv)
+
+    # ---------------------------------------------------------------- stops
     def _agree(self, flag: bool) -> bool:
         """True on every rank if it is true on any: stop decisions must be collective, or ranks deadlock."""
         if not self.distributed:
@@ -97,13 +154,19 @@ class RunnerBase(RunClock, RunCheckpoints):
         torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
         return bool(t.item())
 
-    def _budget_reached(self, start: float) -> str | None:
+    def _budget_reached(self, run: _LoopState) -> str | None:
+        """The budget that is spent, if any (also kept as ``run.reason``)."""
+        run.reason = None
         if self.run_cfg.steps is not None and self.global_step >= self.run_cfg.steps:
-            return "steps"
-        run_seconds = self._run_seconds(time.perf_counter() - start)
-        if self.run_cfg.seconds is not None and self._agree(run_seconds >= self.run_cfg.seconds):
-            return "seconds"
-        return None
+            run.reason = "steps"
+        elif self.run_cfg.seconds is not None and self._agree(
+                self._run_seconds(time.perf_counter() - run.start) >= self.run_cfg.seconds):
+            run.reason = "seconds"
+        return run.reason
+
+    def _guard_tripped(self, *tensors: torch.Tensor) -> bool:
+        """The NaN guard is on and some value is not finite (on any rank)."""
+        return self.run_cfg.nan_guard and self._agree(not all_finite(*tensors))
 
     def _nan_stop(self, what: str) -> RunResult:
         path = self.save(self.log_dir / NAN_CHECKPOINT_NAME)
@@ -115,6 +178,99 @@ class RunnerBase(RunClock, RunCheckpoints):
         print(message)
         return RunResult("nan", self.global_step, path, message)
 
+    # ---------------------------------------------------------------- a learn() call
+    @contextlib.contextmanager
+    def _learning(self):
+        """``with self._learning() as (run, obs, priv):`` the loop. Sets up the call (writer, bar, clocks),
+        resets the env; on Ctrl-C saves and records an "interrupted" result; closes the writer and bar and
+        books the call's wall-clock. `_finish(run)` then gives the RunResult."""
+        writer = self._writer()
+        ep_return = torch.zeros(self.env.num_envs, device=self.device)
+        ep_length = torch.zeros(self.env.num_envs, device=self.device)
+        stats = IntervalStats(self.device)
+        start = time.perf_counter()
+        run = _LoopState(
+            writer=writer, bar=self._progress_bar(), stats=stats, ep_return=ep_return, ep_length=ep_length,
+            start=start, start_step=self.global_step, last_checkpoint=start, last_log_time=start,
+            last_log_step=self.global_step, last_log_updates=self.num_updates, last_log_timers=dict(self.timers),
+        )
+        self._call_start = start
+        obs, priv = self.env.reset()
+        self.hook.on_reset()
+        self._observe(obs, priv)
+        try:
+            yield run, obs, priv
+        except KeyboardInterrupt:
+            self._on_interrupt()
+            path = self.save()
+            message = f"{self.log_prefix} interrupted; saved {path}"
+            run.result = RunResult("interrupted", self.global_step, path, message)
+            print(run.result.message)
+        finally:
+            run.bar.close()
+            writer.close()
+        self.wall_seconds += time.perf_counter() - start
+        self._call_start = None
+
+    def _on_interrupt(self) -> None:
+        """Before the interrupted run's checkpoint (PPO drops its partial rollout)."""
+
+    def _report_progress(self, elapsed: float) -> None:
+        """Tell a curriculum env how far training is, ``elapsed`` seconds into this call."""
+        if hasattr(self.env, "set_training_progress"):
+            self.env.set_training_progress(self.training_progress(elapsed))
+
+    def _step_env(self, run: _LoopState, obs: torch.Tensor, actions: torch.Tensor):
+        """env.step, then the hook's reward (its scalars go to the interval's metrics): ``next_obs, next_priv,
+        reward, done, info``."""
+        with self._timed("env"):
+            next_obs, next_priv, reward, done, info = self.env.step(actions)
+        with self._timed("hook"):
+            reward, hook_scalars = self.hook.on_step(obs, actions, next_obs, reward, done, info)
+        run.stats.add_metrics(hook_scalars)
+        return next_obs, next_priv, reward, done, info
+
+    def _count_step(self, run: _LoopState, reward: torch.Tensor, done: torch.Tensor, info: dict) -> None:
+        """Episode returns and lengths (logged for the envs that are done, then restarted); one more step."""
+        run.ep_return += reward
+        run.ep_length += 1
+        run.stats.add_episodes(run.ep_return, run.ep_length, done, info.get("episode"), self.hook.pop_episode_log())
+        run.ep_return.masked_fill_(done, 0.0)
+        run.ep_length.masked_fill_(done, 0.0)
+        self.global_step += 1
+
+    def _end_iteration(self, run: _LoopState, loop_start: float) -> None:
+        """After one pass of the loop: its time, then a log, a checkpoint and the bar when they are due."""
+        now = time.perf_counter()
+        self.timers["loop"] += now - loop_start
+        self._maybe_log(run, now)
+        self._maybe_checkpoint(run, now)
+        self._advance_bar(run)
+
+    def _maybe_checkpoint(self, run: _LoopState, now: float) -> None:
+        if now - run.last_checkpoint >= 60.0 * self.run_cfg.checkpoint_every_minutes:
+            self.save()
+            run.last_checkpoint = now
+
+    def _finish(self, run: _LoopState, at: str = "") -> RunResult:
+        """The call's RunResult: the NaN/interrupt one, or a budget's, after a final checkpoint. ``at``: more
+        about where the run stands, after its global step."""
+        if run.result is not None:
+            return run.result
+        path = self.save()
+        message = (f"{self.log_prefix} done ({run.reason} budget) at global step {self.global_step}{at} in "
+                   f"{time.perf_counter() - run.start:.1f}s ({self.wall_seconds:.1f}s over all calls); saved {path}")
+        if self.resumed_from and self.global_step == run.start_step:
+            message += " (the budget was already spent: pass a larger --seconds/--steps to train on)"
+        message += self._finish_note()
+        if ddp.is_main():
+            print(message)
+        return RunResult(run.reason, self.global_step, path, message)
+
+    def _finish_note(self) -> str:
+        """Appended to the summary of a finished run (FastSAC: the ranks' divergence)."""
+        return ""
+
     # ---------------------------------------------------------------- logging / progress
     def _writer(self):
         """TensorBoard writer of rank 0 (a resumed run drops events after its step); the others log nothing."""
@@ -124,20 +280,26 @@ class RunnerBase(RunClock, RunCheckpoints):
             return NullWriter()
         return SummaryWriter(str(self.log_dir), purge_step=self.global_step if self.resumed_from else None)
 
-    def _log(self, writer, bar, stats: IntervalStats, wall: float, steps: int, updates: int, timers_before) -> None:
-        values = stats.pop_means()
-        wall = max(wall, 1e-9)
+    def _maybe_log(self, run: _LoopState, now: float) -> None:
+        """Every ``log_every_steps``: the interval's means, throughput and time shares, to TensorBoard."""
+        steps = self.global_step - run.last_log_step
+        if steps < self.run_cfg.log_every_steps:
+            return
+        values = run.stats.pop_means()
+        wall = max(now - run.last_log_time, 1e-9)
         values["perf/env_steps_per_s"] = steps * self.env.num_envs / wall
-        values["perf/updates_per_s"] = updates / wall
-        loop = max(self.timers["loop"] - timers_before["loop"], 1e-9)
+        values["perf/updates_per_s"] = (self.num_updates - run.last_log_updates) / wall
+        loop = max(self.timers["loop"] - run.last_log_timers["loop"], 1e-9)
         for name in TIMERS:
-            values[f"perf/share_{name}"] = (self.timers[name] - timers_before[name]) / loop
+            values[f"perf/share_{name}"] = (self.timers[name] - run.last_log_timers[name]) / loop
         for key, value in values.items():
-            writer.add_scalar(key, value, self.global_step)
-        self.hook.on_log(writer, self.global_step)
+            run.writer.add_scalar(key, value, self.global_step)
+        self.hook.on_log(run.writer, self.global_step)
         self.last_log = values
         if "rollout/episode_return" in values:
-            bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
+            run.bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
+        run.last_log_time, run.last_log_step, run.last_log_updates = now, self.global_step, self.num_updates
+        run.last_log_timers = dict(self.timers)
 
     def _progress_bar(self) -> tqdm:
         disable = not self.run_cfg.progress_bar or not ddp.is_main()
@@ -145,11 +307,12 @@ class RunnerBase(RunClock, RunCheckpoints):
             return tqdm(total=self.run_cfg.steps, initial=self.global_step, unit="step", disable=disable)
         return tqdm(total=math.ceil(self.run_cfg.seconds), initial=int(self.wall_seconds), unit="s", disable=disable)
 
-    def _advance_bar(self, bar: tqdm, start: float) -> None:
+    def _advance_bar(self, run: _LoopState) -> None:
+        bar = run.bar
         if self.run_cfg.steps is not None:  # a step budget may be overshot (PPO checks between iterations)
             bar.update(max(0, min(self.global_step, bar.total) - bar.n))
         else:
-            bar.update(max(0, int(self.wall_seconds + time.perf_counter() - start) - bar.n))
+            bar.update(max(0, int(self.wall_seconds + time.perf_counter() - run.start) - bar.n))
 
 
 class NullWriter:
@@ -161,6 +324,23 @@ class NullWriter:
 
 def all_finite(*tensors: torch.Tensor) -> bool:
     return bool(torch.stack([torch.isfinite(t).all() for t in tensors]).all())
+
+
+def terminal_rows(final: torch.Tensor, next_rows: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
+    """What each transition really ended in: the env's pre-reset ``final`` rows (all N, or only the K ended
+    envs') where an env is done, ``next_rows`` (after its reset) elsewhere."""
+    if final.shape[0] == next_rows.shape[0]:
+        return torch.where(done[:, None], final, next_rows)
+    rows = next_rows.clone()
+    rows[done] = final
+    return rows
+
+
+def done_flags(done: torch.Tensor, info: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """A step's done flags as bools, and which of them are time-outs (none if the env names none)."""
+    done = done.bool()
+    time_outs = info.get("time_outs")
+    return done, torch.zeros_like(done) if time_outs is None else time_outs.bool()
 
 
 class IntervalStats:
