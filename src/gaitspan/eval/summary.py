@@ -45,8 +45,8 @@ def format_summary(robot: str, grown: Path, seed: Path, cfg: SweepConfig, metric
                      f"{cell(s, 'fall_rate', '10.2f')}")
     if not grew(metrics, cfg.speeds):
         lines.append("no visible growth yet: above 1 m/s the grown policy is not faster than its seed without "
-                     "falling more. On a 2-core CPU it passes the seed after ~25 min of training (--seconds 1500; "
-                     "zoo/learning_speed); continue this run with --resume --seconds N.")
+                     "falling more. On a 2-core CPU it passes the seed after ~20 min of training and runs (2 m/s) after "
+                     "~2 h (zoo/learning_speed); continue this run with --resume --seconds N.")
     speeds = " ".join(f"{v:g}" for v in cfg.speeds)
     q = shlex.quote
     lines += [
