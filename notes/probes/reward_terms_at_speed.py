@@ -8,7 +8,7 @@ import torch
 
 from gaitspan.config.eval import SweepConfig
 from gaitspan.config.rewards import HSlipConfig, TaskRewardConfig
-from gaitspan.eval.sweep import match_observation, sweep_env
+from gaitspan.eval.sweep import sweep_env
 from gaitspan.policies.loading import load_policy
 from gaitspan.rewards.task import compute_reward
 
@@ -26,7 +26,6 @@ env = sweep_env(cfg)
 env.cfg.rewards = TaskRewardConfig(hslip=HSlipConfig(), lin_vel_sigma_speed_ref=args.relative_sigma,
                                    feet_phase_seed_gated=True)
 policy = load_policy(args.policy, env)
-match_observation(env, policy)
 command = torch.zeros(env.num_envs, 3)
 command[:, 0] = torch.tensor(args.speeds).repeat_interleave(args.envs)
 env.set_fixed_command(command)

@@ -190,16 +190,16 @@ def compute_reward(
         weight = getattr(cfg, name)
         if weight != 0.0:
             terms[name] = (weight * dt) * term(state, cfg)
-    if "feet_phase" in terms and cfg.feet_phase_seed_gated:
+    hslip_on = cfg.hslip is not None and cfg.hslip.lambda_hslip != 0.0
+    parts, raw = hslip_reward(state, cfg.hslip)[1:] if hslip_on else ({}, {})
+    if "feet_phase" in terms and cfg.feet_phase_seed_gated:  # H-SLIP's g_dyn when it has one: one gate per step
         gate = cfg.hslip if cfg.hslip is not None else HSlipConfig()
-        terms["feet_phase"] = terms["feet_phase"] * (1.0 - dynamic_gate(state.command, gate.gate_center,
-                                                                          gate.gate_width))
-    if cfg.hslip is not None and cfg.hslip.lambda_hslip != 0.0:
-        _, parts, raw = hslip_reward(state, cfg.hslip)
-        for name, value in parts.items():
-            terms[name] = dt * value
-        if diagnostics is not None:
-            diagnostics.update(raw)
+        g_dyn = raw["g_dyn"] if "g_dyn" in raw else dynamic_gate(state.command, gate.gate_center, gate.gate_width)
+        terms["feet_phase"] = terms["feet_phase"] * (1.0 - g_dyn)
+    for name, value in parts.items():
+        terms[name] = dt * value
+    if diagnostics is not None:
+        diagnostics.update(raw)
     if not terms and not extra_terms:
         return state.base_height.new_zeros(state.num_envs), terms
     return assemble_objective(terms, extra_terms or {})
