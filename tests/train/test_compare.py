@@ -17,6 +17,7 @@ from gaitspan.config.compare import GROUPS, METHOD_NAMES
 from gaitspan.policies.baselines import (
     BaselinePolicy,
     FinetuneActor,
+    ResidualBound,
     MultiExpertPolicy,
     ScratchResidualActor,
     ScratchResidualConfig,
@@ -78,6 +79,17 @@ def test_scratch_residual_bound_follows_the_commanded_speed():
     assert torch.allclose(bound[0], torch.full((2,), 0.5 + 3.5 * torch.sigmoid(torch.tensor(-11.0)).item()))
     assert torch.allclose(bound[1], torch.full((2,), 4.0), atol=1e-3)
     assert torch.equal(actor.forward_parts(obs, obs)["a_wave"], torch.zeros(2, 2))  # zero output layer: box centre
+
+
+def test_finetune_noise_follows_gaitspans_residual_bound(g1_seed):
+    bound = ResidualBound(walk=0.1, run=1.5, command_columns=(0, 1))
+    actor = FinetuneActor(TrainableMLP.from_frozen(g1_seed.actor), noise_bound=bound)
+    obs = torch.zeros(2, 100)
+    obs[1, 0] = 2.0  # far above the gate centre (1.1 m/s, width 0.1)
+    parts = actor.forward_parts(obs, obs)
+    gate = torch.sigmoid(torch.tensor([-11.0, 9.0]))  # (|v| - 1.1) / 0.1 at 0 and 2 m/s
+    assert torch.allclose(parts["residual_scale"], (0.1 + 1.4 * gate)[:, None].expand(2, 29))
+    assert torch.equal(parts["mean"], torch.zeros(2, 29))  # the bound scales the noise only: the mean is the net's
 
 
 def _constant_expert(value: float) -> dict:
@@ -142,12 +154,13 @@ def test_compare_needs_a_budget(tmp_path, capsys):
     assert "no budget" in capsys.readouterr().err
 
 
-def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, capsys):
+def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, capsys, g1_seed):
     from gaitspan.cli import main
 
     out = tmp_path / "compare"
     speeds = ("0.5", "2.5")
-    args = ["compare", "--robot", "g1_29dof", "--methods", *METHOD_NAMES, "--steps", "12", "--envs", "2",
+    # --preset cpu: every method trains with PPO (24 steps = one rollout per env, then one update)
+    args = ["compare", "--robot", "g1_29dof", "--methods", *METHOD_NAMES, "--steps", "24", "--envs", "2",
             "--threads", "1", "--torch-threads", "1", "--actor-warmup-updates", "0", "--speeds", *speeds,
             "--eval-envs", "1", "--eval-seconds", "0.2", "--eval-warmup", "0.1", "--amp-reference-seconds", "0.4",
             "--amp-reference-envs", "2", "--out", str(out)]
@@ -174,9 +187,13 @@ def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, 
     assert not (out / "slip3").exists()
     for method in trained:
         state = torch.load(out / method / "last.pt", weights_only=True)
-        assert state["global_step"] == 12 and state["agent"]["num_critic_updates"] > 0, method
-    for k in range(3):  # one expert per band, each a third of the budget
-        assert torch.load(out / "multi_experts" / f"expert_{k}" / "last.pt", weights_only=True)["global_step"] == 4
+        assert state["global_step"] == 24 and state["agent"]["num_gradient_steps"] > 0, method
+    for k in range(3):  # one expert per band, each a third of the budget (8 steps: one 24-step rollout)
+        assert torch.load(out / "multi_experts" / f"expert_{k}" / "last.pt", weights_only=True)["global_step"] == 24
+    finetuned = torch.load(out / "finetune" / "policy.pt", weights_only=True)
+    assert finetuned["train"]["algo"] == "ppo" and finetuned["arch_config"]["noise_bound"]["walk"] == 0.1
+    first_layer = finetuned["actor_state_dict"]["net.layers.0.weight"]
+    assert not torch.allclose(first_layer, TrainableMLP.from_frozen(g1_seed.actor).layers[0].weight)  # trained
     reference = torch.load(out / "amp" / "amp_reference.pt", weights_only=True)["pairs"]
     assert reference.shape[1] == 2 * (29 + 29 + 3 + 3 + 3) and len(reference) > 0
     assert "disc" in torch.load(out / "amp" / "last.pt", weights_only=True)["hook"]
@@ -187,7 +204,7 @@ def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, 
     second = capsys.readouterr().out
     assert second.count("skipped (budget spent)") == len(METHOD_NAMES) - 2  # all but the seed and slip3
     assert "slip3: gaitspan's run" in first and "slip3: gaitspan's run" in second
-    assert second.count("eval reused") == len(METHOD_NAMES) and "[runner]" not in second
+    assert second.count("eval reused") == len(METHOD_NAMES) and "runner]" not in second
     assert {m: (out / m / "policy.pt").stat().st_mtime_ns for m in policies} == policies
 
 

@@ -64,10 +64,11 @@ MULTI_EXPERT_BANDS: tuple[tuple[float, float], ...] = ((0.0, 0.8), (0.8, 1.5), (
 
 METHOD_INFO: dict[str, str] = {
     "seed": "the frozen walking seed, evaluated over the whole command range (no training)",
-    "scratch": "plain Gaussian FastSAC actor, random init, growth objective (task + H-SLIP), no seed",
+    "scratch": "plain Gaussian actor, random init, growth objective (task + H-SLIP), no seed",
     "scratch_residual": "trainable random base MLP + bounded residual head (GaitSpan's residual architecture "
                         "without a seed), both trained on the growth objective",
-    "finetune": "the seed's network unfrozen (exactly the seed at init) and trained on the growth objective",
+    "finetune": "the seed's network unfrozen (exactly the seed at init) and trained on the growth objective; "
+                "its exploration noise scales with GaitSpan's residual bound",
     "multi_experts": "energy-based multi-experts (Fu et al. 2021): 3 experts for 0-0.8 / 0.8-1.5 / 1.5-2.2 m/s, "
                      "walking task table + mechanical-energy penalty, switched by commanded forward speed",
     "amp": "AMP (least-squares discriminator with gradient penalty on (s, s')) with the seed's own walking "
@@ -106,6 +107,8 @@ class Compare:
     """Training budget per method in vectorised env steps instead (or as well), e.g. for smoke tests."""
     preset: Literal["cpu", "paper"] = "cpu"
     """Learner preset of every method (gaitspan grow's presets)."""
+    algo: Literal["fastsac", "ppo"] | None = None
+    """Learner of every method (default: the preset's; cpu: ppo, paper: fastsac)."""
     envs: int | None = None
     """Parallel training envs (default: the preset's)."""
     threads: int = 0
@@ -115,7 +118,7 @@ class Compare:
     seed: int = 0
     """RNG seed of every training run."""
     actor_warmup_updates: int | None = None
-    """FastSAC critic-only updates before the actor moves, for every method (default: the preset's)."""
+    """FastSAC critic-only updates before the actor moves, for every method (default: the preset's; PPO: unused)."""
     speeds: tuple[float, ...] = REPORT_SPEEDS
     """Commanded forward speeds of the eval sweep [m/s]; above 2.2 is OOD."""
     eval_envs: int = 4

@@ -79,19 +79,43 @@ class TrainableMLP(nn.Module):
         return x
 
 
-class FinetuneActor(nn.Module):
-    """ComposedActor: the seed's network, unfrozen, with state-independent exploration noise around it."""
+@dataclass
+class ResidualBound:
+    """GaitSpan's speed-gated residual bound r(v) = r_walk + (r_run - r_walk) * sigmoid((|v_cmd| - c) / w)
+    (the g_dyn gate on the commanded planar speed); r_run None: r_walk at every speed."""
 
-    def __init__(self, net: TrainableMLP, log_std_init: float = -2.5) -> None:
+    walk: float
+    run: float | None = None
+    gate_center: float = 1.1
+    gate_width: float = 0.1
+    command_columns: tuple[int, int] = (0, 1)  # observation columns of the (vx, vy) command
+    command_scale: float = 1.0
+
+    def __call__(self, obs_raw: torch.Tensor, action_dim: int) -> torch.Tensor:
+        bound = torch.full((obs_raw.shape[0], action_dim), self.walk, device=obs_raw.device)
+        if self.run is None:
+            return bound
+        speed = torch.linalg.vector_norm(obs_raw[..., list(self.command_columns)] / self.command_scale, dim=-1)
+        gate = torch.sigmoid((speed - self.gate_center) / self.gate_width)
+        return bound + (self.run - self.walk) * gate[:, None]
+
+
+class FinetuneActor(nn.Module):
+    """ComposedActor: the seed's network, unfrozen, with state-independent exploration noise around it.
+    ``noise_bound`` (optional): the residual_scale that scales the noise as GaitSpan's residual bound scales
+    GaitSpan's (so finetune explores as much as GaitSpan at every speed); None: the whole action box."""
+
+    def __init__(self, net: TrainableMLP, log_std_init: float = -2.5, noise_bound: ResidualBound | None = None) -> None:
         super().__init__()
-        self.net = net
+        self.net, self.noise_bound = net, noise_bound
         self.obs_dim, self.action_dim = net.spec.obs_dim, net.spec.action_dim
         self.log_std = nn.Parameter(torch.full((self.action_dim,), float(log_std_init)))
 
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor | None]:
         a_base = self.net(obs_raw.float())  # the seed's input: raw observations, its own normalisation
+        scale = None if self.noise_bound is None else self.noise_bound(obs_raw, self.action_dim)
         return {"a_wave": a_base, "mean": torch.zeros_like(a_base), "log_std": self.log_std.expand_as(a_base),
-                "residual_scale": None}
+                "residual_scale": scale}
 
 
 @dataclass
@@ -125,7 +149,6 @@ class ScratchResidualActor(nn.Module):
         low, high = torch.as_tensor(action_low).float(), torch.as_tensor(action_high).float()
         self.register_buffer("box_centre", (high + low) / 2, persistent=False)
         self.register_buffer("box_half", (high - low) / 2, persistent=False)
-        self.register_buffer("command_columns", torch.tensor(cfg.command_columns), persistent=False)
         self.residual = GaussianActor(cfg.obs_dim + cfg.action_dim, cfg.action_dim, cfg.hidden_dims, cfg.layer_norm,
                                       cfg.log_std_min, cfg.log_std_max)
         if cfg.residual_log_std_init is not None:  # as GaitSpanActor: the tanh-bounded head's bias
@@ -137,12 +160,9 @@ class ScratchResidualActor(nn.Module):
         cfg = self.cfg
         if cfg.residual_range is None:
             return None
-        speed = torch.linalg.vector_norm(obs_raw[..., self.command_columns] / cfg.command_scale, dim=-1)
-        bound = torch.full((obs_raw.shape[0], self.action_dim), cfg.residual_range, device=obs_raw.device)
-        if cfg.residual_range_run is None:
-            return bound
-        gate = torch.sigmoid((speed - cfg.gate_center) / cfg.gate_width)
-        return bound + (cfg.residual_range_run - cfg.residual_range) * gate[:, None]
+        bound = ResidualBound(cfg.residual_range, cfg.residual_range_run, cfg.gate_center, cfg.gate_width,
+                              cfg.command_columns, cfg.command_scale)
+        return bound(obs_raw, self.action_dim)
 
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor | None]:
         a_base = self.box_centre + self.box_half * torch.tanh(self.base(obs_norm))
@@ -281,7 +301,9 @@ def build_actor(arch: str, config: Mapping[str, Any], bounds: tuple[torch.Tensor
         return ScratchResidualActor(ScratchResidualConfig(**config), *bounds)
     if arch == "finetune":
         spec = _tuples(config["spec"])
-        return FinetuneActor(TrainableMLP(MLPSpec(**spec)), config["log_std_init"])
+        bound = config.get("noise_bound")  # absent in files written before it existed
+        return FinetuneActor(TrainableMLP(MLPSpec(**spec)), config["log_std_init"],
+                             None if bound is None else ResidualBound(**_tuples(bound)))
     raise PolicyLoadError(f"unknown baseline architecture {arch!r} (expected one of {', '.join(ARCHS)})")
 
 
@@ -291,7 +313,8 @@ def gaussian_config(actor: GaussianActor, obs_dim: int, action_dim: int, hidden_
 
 
 def finetune_config(actor: FinetuneActor, log_std_init: float) -> dict:
-    return {"spec": asdict(actor.net.spec), "log_std_init": float(log_std_init)}
+    bound = None if actor.noise_bound is None else asdict(actor.noise_bound)
+    return {"spec": asdict(actor.net.spec), "log_std_init": float(log_std_init), "noise_bound": bound}
 
 
 def load_baseline_policy(payload: Mapping[str, Any]) -> BaselinePolicy | MultiExpertPolicy:

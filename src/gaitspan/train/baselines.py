@@ -1,8 +1,9 @@
 """Training of `gaitspan compare`'s baselines: scratch, scratch_residual, finetune and energy-based multi-experts.
 
-Each takes the method's resolved `Grow` config (the same preset, learner settings, envs, seed and budget as
-the GaitSpan ablations) and trains with the same FastSAC `Runner`, then writes OUT/policy.pt (a plain-data
-'baseline' or 'multi_experts' policy, `gaitspan.policies.baselines`).
+Each takes the method's resolved `Grow` config (the same preset, learner, envs, seed and budget as the
+GaitSpan ablations: `--preset cpu` trains all with PPO's `OnPolicyRunner`, `--preset paper` with FastSAC's
+`Runner`), then writes OUT/policy.pt (a plain-data 'baseline' or 'multi_experts' policy,
+`gaitspan.policies.baselines`).
 
 Objectives:
 * scratch, scratch_residual, finetune: the growth objective's env terms, r_task + lambda_H r_H-SLIP over the
@@ -22,7 +23,6 @@ from pathlib import Path
 
 import torch
 
-from gaitspan.algos.fastsac import FastSACConfig, fastsac_preset
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import TaskRewardConfig
@@ -30,6 +30,7 @@ from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.policies.baselines import (
     FinetuneActor,
+    ResidualBound,
     ScratchResidualActor,
     ScratchResidualConfig,
     TrainableMLP,
@@ -43,17 +44,11 @@ from gaitspan.rewards.hslip import HSlipConfig
 from gaitspan.robots import get_robot
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
-from gaitspan.train.grow import grow_env_config, load_seed
+from gaitspan.train.grow import grow_env_config, learner, load_seed
 from gaitspan.train.runner import RunConfig, Runner, write_run_config
 from gaitspan.train.hooks import TrainingHook
 
 DEFAULT_LOG_STD_INIT = -2.5  # the middle of FastSAC's [-5, 0] log-std range, GaussianActor's initial value
-
-
-def learner_config(cfg: Grow) -> FastSACConfig:
-    """FastSAC with the preset and the learning rates / warm-up of the (resolved) Grow config."""
-    return dataclasses.replace(fastsac_preset(cfg.preset), actor_warmup_updates=cfg.actor_warmup_updates,
-                               actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr, alpha_lr=cfg.alpha_lr)
 
 
 def growth_env(cfg: Grow) -> LocomotionEnv:
@@ -67,10 +62,10 @@ def train_actor(env: LocomotionEnv, cfg: Grow, method: str, actor=None, hook=Non
     stopped the run."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    agent_cfg = learner_config(cfg)
+    agent_cfg, runner_cls = learner(cfg)
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes)
-    runner = Runner(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook)
+    runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook)
     write_run_config(cfg.out, method=method, grow=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
                      learner=dataclasses.asdict(agent_cfg), arch=arch)
     result = runner.learn()
@@ -78,14 +73,15 @@ def train_actor(env: LocomotionEnv, cfg: Grow, method: str, actor=None, hook=Non
         return 1
     agent = runner.agent
     if arch == "gaussian":
+        layer_norm = agent_cfg.layer_norm if runner_cls is Runner else agent_cfg.actor_layer_norm
         arch_config = gaussian_config(agent.actor, env.num_obs, env.num_actions, agent_cfg.actor_hidden_dims,
-                                      agent_cfg.layer_norm)
+                                      layer_norm)
     payload = baseline_payload(agent.actor, arch, arch_config or {}, agent.obs_normalizer if
                                agent_cfg.obs_normalization else None, (agent.action_low, agent.action_high),
                                env.spec.joint_names, env.spec.name)
     payload["method"] = method
     payload["train"] = {"global_step": int(runner.global_step), "env_steps": int(runner.global_step * env.num_envs),
-                        "wall_clock_s": float(runner.run_seconds()), "algo": "fastsac"}
+                        "wall_clock_s": float(runner.run_seconds()), "algo": runner.algo}
     save_checkpoint(cfg.out / "policy.pt", payload)
     print(f"{method} policy: {cfg.out / 'policy.pt'}")
     return 0
@@ -110,7 +106,7 @@ def scratch_residual_config(cfg: Grow, env: LocomotionEnv, hidden_dims: tuple[in
 
 def train_scratch_residual(cfg: Grow) -> int:
     env = growth_env(cfg)
-    arch = scratch_residual_config(cfg, env, learner_config(cfg).actor_hidden_dims)
+    arch = scratch_residual_config(cfg, env, learner(cfg)[0].actor_hidden_dims)
     actor = ScratchResidualActor(arch, *env.action_bounds)
     return train_actor(env, cfg, "scratch_residual", actor, arch="scratch_residual",
                        arch_config=dataclasses.asdict(arch))
@@ -122,7 +118,16 @@ def finetune_actor(cfg: Grow, env: LocomotionEnv) -> FinetuneActor:
     if not isinstance(seed.actor, FrozenMLP):
         raise TypeError(f"finetune needs an MLP seed, got {type(seed.actor).__name__}")
     log_std = DEFAULT_LOG_STD_INIT if cfg.residual_log_std_init is None else cfg.residual_log_std_init
-    return FinetuneActor(TrainableMLP.from_frozen(seed.actor), log_std)
+    return FinetuneActor(TrainableMLP.from_frozen(seed.actor), log_std, noise_bound(cfg, env))
+
+
+def noise_bound(cfg: Grow, env: LocomotionEnv) -> ResidualBound | None:
+    """GaitSpan's residual bound as finetune's noise scale (None where GaitSpan's residual has no bound)."""
+    if cfg.residual_range is None:
+        return None
+    lin, hslip = env.layout.slice("command_lin_vel"), HSlipConfig()
+    return ResidualBound(cfg.residual_range, cfg.residual_range_run, hslip.gate_center, hslip.gate_width,
+                         (lin.start, lin.start + 1), env.layout.scale("command_lin_vel"))
 
 
 def train_finetune(cfg: Grow) -> int:
@@ -181,7 +186,7 @@ def train_multi_experts(cfg: Grow, bands: tuple[tuple[float, float], ...], energ
     payload["energy_weight"] = energy_weight
     payload["train"] = {"global_step": sum(t["global_step"] for t in trains),
                         "env_steps": sum(t["env_steps"] for t in trains),
-                        "wall_clock_s": sum(t["wall_clock_s"] for t in trains), "algo": "fastsac"}
+                        "wall_clock_s": sum(t["wall_clock_s"] for t in trains), "algo": trains[0]["algo"]}
     save_checkpoint(cfg.out / "policy.pt", payload)
     print(f"multi_experts policy: {cfg.out / 'policy.pt'}")
     return 0

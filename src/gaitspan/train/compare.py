@@ -60,9 +60,8 @@ def grow_config(cfg: Compare, method: str, out: Path) -> Grow:
     """The `gaitspan grow` config of an ablation (the baselines take gaitspan's: same preset, envs, budget)."""
     flags = dict(GROW_FLAGS.get(method, {}))
     anchor = dataclasses.replace(AnchorConfig(), **flags.pop("anchor", {}))
-    # One learner for every method: the baselines (scratch, finetune, experts, AMP) are FastSAC-trained, so the
-    # GaitSpan ablations are too, whatever the preset's default learner (a PPO comparison: next issue).
-    return Grow(robot=cfg.robot, seed=cfg.seed, preset=cfg.preset, algo="fastsac", seconds=cfg.budget_seconds,
+    # One learner for every method, the preset's (cpu: PPO, the fastest CPU path; paper: FastSAC), or --algo.
+    return Grow(robot=cfg.robot, seed=cfg.seed, preset=cfg.preset, algo=cfg.algo, seconds=cfg.budget_seconds,
                 steps=cfg.steps,
                 envs=cfg.envs, threads=cfg.threads, torch_threads=cfg.torch_threads,
                 actor_warmup_updates=cfg.actor_warmup_updates, anchor=anchor, summary=False, resume=True, out=out,

@@ -59,7 +59,7 @@ def grow_env_config(cfg: Grow, wave_scales: tuple[float, ...]) -> EnvConfig:
     return env_cfg
 
 
-def _learner(cfg: Grow):
+def learner(cfg: Grow):
     """(algo config, runner class) for cfg.algo, with the preset's learning rates."""
     if cfg.algo == "ppo":
         from gaitspan.algos.ppo import ppo_preset
@@ -88,7 +88,7 @@ def run_grow(cfg: Grow) -> int:
     """Train; returns the exit code (1 if the NaN guard stopped the run)."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    agent_cfg, runner_cls = _learner(cfg)
+    agent_cfg, runner_cls = learner(cfg)
     hidden = getattr(agent_cfg, "actor_hidden_dims", (256, 128, 64))
     actor_cfg = actor_config(cfg, hidden)
     env = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
