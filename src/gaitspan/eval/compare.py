@@ -17,6 +17,7 @@ from pathlib import Path
 
 from gaitspan.config.compare import GROUPS, METHOD_INFO, REFERENCE_METHOD, Compare
 from gaitspan.config.eval import IN_DISTRIBUTION_MAX, SweepConfig
+from gaitspan.config.grow import PRESETS
 from gaitspan.eval import figures
 from gaitspan.eval.report import CSS, _environment, _img, _num, _table
 from gaitspan.eval.sweep import _finite_or_null
@@ -117,7 +118,8 @@ def _budget_text(cfg: Compare) -> str:
         parts.append(f"{cfg.budget_seconds:g} s of training wall-clock")
     if cfg.steps is not None:
         parts.append(f"{cfg.steps} vectorised env steps")
-    return " and at most ".join(parts) + f" per method ({cfg.preset} preset, seed {cfg.seed})"
+    algo = cfg.algo or PRESETS[cfg.preset]["algo"]
+    return " and at most ".join(parts) + f" per method ({cfg.preset} preset, {algo} learner, seed {cfg.seed})"
 
 
 def _train_cells(run: dict) -> list[str]:
