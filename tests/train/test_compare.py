@@ -226,3 +226,30 @@ def test_every_compare_option_has_its_own_help(help_entries):
     assert {"--methods", "--budget-seconds", "--steps", "--eval-envs", "--speeds", "--out"} <= set(entries)
     for flag, text in entries.items():
         assert not text.startswith(("(default", "(required")), (flag, text)
+
+
+def test_every_ablation_trains_something_different(tmp_path):
+    """No two GaitSpan ablations may train the same actor on the same objective (session 4's vanilla was
+    hslip_only under another name); only slip3 is gaitspan's configuration, and shares its run."""
+    import dataclasses
+    import json
+
+    from gaitspan.config.compare import GROW_FLAGS, SAME_RUN, Compare
+    from gaitspan.train.compare import grow_config
+    from gaitspan.train.grow import actor_config, grow_env_config
+
+    cfg = Compare(steps=24, out=tmp_path)
+    effective = {}
+    for method in GROW_FLAGS:
+        grow = grow_config(cfg, method, tmp_path / method).resolved()
+        actor = actor_config(grow, (8,))
+        env = dataclasses.asdict(grow_env_config(grow, actor.wave_scales))
+        effective[method] = json.dumps([actor.to_dict(), env, dataclasses.asdict(grow.anchor)], sort_keys=True,
+                                       default=str)
+    same = {}
+    for method, key in effective.items():
+        same.setdefault(key, []).append(method)
+    assert sorted(sorted(group) for group in same.values() if len(group) > 1) == sorted(
+        sorted([a, b]) for a, b in SAME_RUN.items())
+    vanilla = grow_config(cfg, "vanilla", tmp_path).resolved()
+    assert actor_config(vanilla, (8,)).variant == "vanilla" and grow_env_config(vanilla, ()).rewards.hslip is None

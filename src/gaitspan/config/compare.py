@@ -26,7 +26,10 @@ METHOD_NAMES: tuple[str, ...] = get_args(MethodName)
 # `Grow` fields per ablation ("anchor": AnchorConfig fields); gaitspan is Grow's defaults.
 GROW_FLAGS: dict[str, dict[str, Any]] = {
     "gaitspan": {},
-    "vanilla": {"variant": "vanilla"},
+    # The components group's vanilla is the paper's seed-residual baseline: no memory *and* no H-SLIP (with
+    # H-SLIP on, the vanilla architecture is hslip_only). `gaitspan grow --variant vanilla` alone keeps H-SLIP:
+    # that is the composition variant of the supplementary figure.
+    "vanilla": {"variant": "vanilla", "ablation": "gaitwave_only"},
     "gaitwave_only": {"ablation": "gaitwave_only"},
     "hslip_only": {"ablation": "hslip_only"},
     "hardcoded_phase_scaling": {"variant": "hardcoded_phase_scaling"},
@@ -74,7 +77,7 @@ METHOD_INFO: dict[str, str] = {
     "amp": "AMP (least-squares discriminator with gradient penalty on (s, s')) with the seed's own walking "
            "rollouts as motion data: a self-imitation AMP, weaker than one with human clips",
     "gaitspan": "full GaitSpan (GaitWave memory + H-SLIP + self-anchoring)",
-    "vanilla": "seed + residual, no GaitWave memory (H-SLIP and SA on)",
+    "vanilla": "the seed-residual baseline: seed + residual, no GaitWave memory, no H-SLIP (SA on)",
     "gaitwave_only": "GaitWave memory, no H-SLIP",
     "hslip_only": "H-SLIP on the vanilla seed-residual architecture",
     "hardcoded_phase_scaling": "fixed speed schedule of the phase scale instead of the memory",
