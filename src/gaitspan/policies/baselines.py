@@ -149,6 +149,9 @@ class ScratchResidualActor(nn.Module):
         low, high = torch.as_tensor(action_low).float(), torch.as_tensor(action_high).float()
         self.register_buffer("box_centre", (high + low) / 2, persistent=False)
         self.register_buffer("box_half", (high - low) / 2, persistent=False)
+        self.bound = None if cfg.residual_range is None else ResidualBound(
+            cfg.residual_range, cfg.residual_range_run, cfg.gate_center, cfg.gate_width, cfg.command_columns,
+            cfg.command_scale)
         self.residual = GaussianActor(cfg.obs_dim + cfg.action_dim, cfg.action_dim, cfg.hidden_dims, cfg.layer_norm,
                                       cfg.log_std_min, cfg.log_std_max)
         if cfg.residual_log_std_init is not None:  # as GaitSpanActor: the tanh-bounded head's bias
@@ -157,12 +160,7 @@ class ScratchResidualActor(nn.Module):
                 self.residual.log_std_head.bias.fill_(float(torch.atanh(torch.tensor(unit).clamp(-0.999, 0.999))))
 
     def residual_bound(self, obs_raw: torch.Tensor) -> torch.Tensor | None:
-        cfg = self.cfg
-        if cfg.residual_range is None:
-            return None
-        bound = ResidualBound(cfg.residual_range, cfg.residual_range_run, cfg.gate_center, cfg.gate_width,
-                              cfg.command_columns, cfg.command_scale)
-        return bound(obs_raw, self.action_dim)
+        return None if self.bound is None else self.bound(obs_raw, self.action_dim)
 
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor | None]:
         a_base = self.box_centre + self.box_half * torch.tanh(self.base(obs_norm))

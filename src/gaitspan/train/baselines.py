@@ -92,15 +92,19 @@ def train_scratch(cfg: Grow) -> int:
     return train_actor(growth_env(cfg), cfg, "scratch")
 
 
+def command_gate(env: LocomotionEnv) -> dict:
+    """GaitSpan's g_dyn gate on the commanded planar speed, as the observation holds the command."""
+    lin, hslip = env.layout.slice("command_lin_vel"), HSlipConfig()
+    return {"gate_center": hslip.gate_center, "gate_width": hslip.gate_width,
+            "command_columns": (lin.start, lin.start + 1), "command_scale": env.layout.scale("command_lin_vel")}
+
+
 def scratch_residual_config(cfg: Grow, env: LocomotionEnv, hidden_dims: tuple[int, ...]) -> ScratchResidualConfig:
     """GaitSpan's residual settings (range, run range, log-std init, g_dyn gate) over a trainable base."""
-    lin = env.layout.slice("command_lin_vel")
-    hslip = HSlipConfig()
     return ScratchResidualConfig(
         obs_dim=env.num_obs, action_dim=env.num_actions, hidden_dims=tuple(hidden_dims),
         residual_log_std_init=cfg.residual_log_std_init, residual_range=cfg.residual_range,
-        residual_range_run=cfg.residual_range_run, gate_center=hslip.gate_center, gate_width=hslip.gate_width,
-        command_columns=(lin.start, lin.start + 1), command_scale=env.layout.scale("command_lin_vel"),
+        residual_range_run=cfg.residual_range_run, **command_gate(env),
     )
 
 
@@ -125,9 +129,7 @@ def noise_bound(cfg: Grow, env: LocomotionEnv) -> ResidualBound | None:
     """GaitSpan's residual bound as finetune's noise scale (None where GaitSpan's residual has no bound)."""
     if cfg.residual_range is None:
         return None
-    lin, hslip = env.layout.slice("command_lin_vel"), HSlipConfig()
-    return ResidualBound(cfg.residual_range, cfg.residual_range_run, hslip.gate_center, hslip.gate_width,
-                         (lin.start, lin.start + 1), env.layout.scale("command_lin_vel"))
+    return ResidualBound(cfg.residual_range, cfg.residual_range_run, **command_gate(env))
 
 
 def train_finetune(cfg: Grow) -> int:
