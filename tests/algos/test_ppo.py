@@ -242,3 +242,95 @@ def test_nan_guard_stops_cleanly(tmp_path):
     runner = OnPolicyRunner(PointMassReach(8, nan_at_step=30), tiny_cfg(), run_cfg(steps=200), tmp_path)
     result = runner.learn()
     assert result.status == "nan" and result.global_step < 48 and result.checkpoint.exists()
+
+
+# ---------------------------------------------------------------- symmetry
+class IdentityMirror(PointMassReach):
+    """Mirror functions that return their input: augmentation then only duplicates every mini-batch."""
+
+    def mirror_obs(self, obs):
+        return obs.clone()
+
+    def mirror_priv_obs(self, priv):
+        return priv.clone()
+
+    def mirror_actions(self, actions):
+        return actions.clone()
+
+
+def _one_update(env, cfg, seed=0):
+    torch.manual_seed(seed)
+    agent = PPO.from_env(env, cfg)
+    obs, priv = env.reset()
+    agent.observe(obs, priv)
+    for _ in range(cfg.num_steps_per_env):
+        actions = agent.explore(obs, priv)
+        obs, priv, reward, done, info = env.step(actions)
+        agent.process_env_step(reward, done, info["time_outs"])
+        agent.observe(obs, priv)
+    agent.compute_returns(priv)
+    metrics = agent.update()
+    return agent, metrics
+
+
+def test_augmentation_with_an_identity_mirror_is_the_plain_update():
+    """Duplicated rows leave every mean loss, hence every gradient and parameter, unchanged. (Without
+    normalisation: the mirrored half is normalised with the rollout's final statistics, not each step's.)"""
+    cfg = tiny_cfg(init_noise_log_std=0.0, num_steps_per_env=8, obs_normalization=False)
+    plain, _ = _one_update(IdentityMirror(16), cfg)
+    augmented, metrics = _one_update(IdentityMirror(16), dataclasses.replace(cfg, symmetry_augmentation=True))
+    for a, b in zip(plain.actor.parameters(), augmented.actor.parameters()):
+        torch.testing.assert_close(a, b, atol=1e-6, rtol=1e-5)
+    assert float(metrics["symmetry_loss"]) < 1e-10  # an identity mirror: the policy is trivially symmetric
+
+
+def test_mirrored_half_starts_at_ratio_one_and_mirrors_the_actions():
+    env = PointMassReach(16)
+    cfg = tiny_cfg(init_noise_log_std=0.0, num_steps_per_env=8, symmetry_augmentation=True)
+    torch.manual_seed(0)
+    agent = PPO.from_env(env, cfg)
+    obs, priv = env.reset()
+    for _ in range(cfg.num_steps_per_env):
+        actions = agent.explore(obs, priv)
+        obs, priv, reward, done, info = env.step(actions)
+        agent.process_env_step(reward, done, info["time_outs"])
+    flat = agent.storage.flat()
+    mirrored = agent._mirrored_rollout(flat)
+    torch.testing.assert_close(mirrored["actions"], env.mirror_actions(flat["actions"]))
+    mu, sigma = agent.distribution(mirrored["obs_norm"], mirrored["obs_raw"])
+    log_prob = gaussian_log_prob(mirrored["actions"], mu, sigma)
+    torch.testing.assert_close(log_prob, mirrored["log_probs"])  # ratio exactly 1 before the first step
+    torch.testing.assert_close(mirrored["advantages"], flat["advantages"])
+    # The y -> -y mirror flips the lateral action: mirrored actions differ from the original ones.
+    assert not torch.allclose(mirrored["actions"], flat["actions"])
+
+
+def test_symmetry_loss_makes_the_policy_mirror_symmetric(tmp_path):
+    """An untrained actor is not symmetric under y -> -y; the mirror loss alone drives its asymmetry down."""
+    env = PointMassReach(64)
+    base = tiny_cfg(init_noise_log_std=0.0, num_steps_per_env=8, entropy_coef=0.0)
+
+    def asymmetry(agent):
+        obs, _ = PointMassReach(256).reset()
+        obs_m = env.mirror_obs(obs)
+        mu = agent.distribution(agent.normalize(obs), obs)[0]
+        mu_m = agent.distribution(agent.normalize(obs_m), obs_m)[0]
+        return float((mu_m - env.mirror_actions(mu)).square().mean())
+
+    results = {}
+    for coef in (0.0, 10.0):
+        torch.manual_seed(0)
+        runner = OnPolicyRunner(PointMassReach(64), dataclasses.replace(base, symmetry_loss_coef=coef),
+                                run_cfg(steps=160), tmp_path / str(coef))
+        runner.learn()
+        results[coef] = asymmetry(runner.agent)
+    assert results[10.0] < 0.3 * results[0.0], results
+
+
+def test_symmetry_without_mirror_functions_is_refused():
+    class NoMirror(PointMassReach):
+        mirror_obs = mirror_priv_obs = mirror_actions = None
+
+    env = NoMirror(4)
+    with pytest.raises(ValueError, match="mirror"):
+        PPO(env.num_obs, env.num_privileged_obs, env.num_actions, 4, tiny_cfg(symmetry_augmentation=True))

@@ -37,7 +37,7 @@ from torch import nn
 
 from gaitspan.algos.networks import ComposedActor, GaussianActor, action_box, mlp
 from gaitspan.algos.normalizer import EmpiricalNormalizer
-from gaitspan.envs.vec_env import VecEnv
+from gaitspan.envs.vec_env import MirroredEnv, VecEnv
 
 
 @dataclass
@@ -73,6 +73,9 @@ class PPOConfig:
     # data
     obs_normalization: bool = True
     obs_clip: float = 10.0
+    # left/right symmetry (rsl_rl's symmetry extension; needs an env with mirror functions)
+    symmetry_augmentation: bool = False  # every mini-batch also trains on its mirrored copy
+    symmetry_loss_coef: float = 0.0  # weight of ||mu(mirror(s)) - mirror(mu(s))||^2 (raw units), 0 = off
 
     def __post_init__(self) -> None:
         if self.noise_std_type not in ("parameter", "actor"):
@@ -81,6 +84,12 @@ class PPOConfig:
             raise ValueError(f"noise_reference must be 'bound' or 'absolute', got {self.noise_reference!r}")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
+        if self.symmetry_loss_coef < 0:
+            raise ValueError(f"symmetry_loss_coef must be >= 0, got {self.symmetry_loss_coef}")
+
+    @property
+    def uses_symmetry(self) -> bool:
+        return self.symmetry_augmentation or self.symmetry_loss_coef > 0
 
 
 def ppo_preset(name: str) -> PPOConfig:
@@ -96,11 +105,12 @@ def ppo_preset(name: str) -> PPOConfig:
 class RolloutStorage:
     """One iteration's transitions, (T, N, ...) tensors, filled step by step."""
 
-    FIELDS = ("obs_norm", "obs_raw", "priv_norm", "actions", "rewards", "dones", "values", "log_probs", "mu", "sigma")
+    FIELDS = ("obs_norm", "obs_raw", "priv_norm", "priv_raw", "actions", "rewards", "dones", "values", "log_probs", "mu", "sigma")
 
     def __init__(self, num_envs: int, num_steps: int, num_obs: int, num_priv: int, num_actions: int, device) -> None:
         t, n = num_steps, num_envs
-        shapes = {"obs_norm": (num_obs,), "obs_raw": (num_obs,), "priv_norm": (num_priv,), "actions": (num_actions,),
+        shapes = {"obs_norm": (num_obs,), "obs_raw": (num_obs,), "priv_norm": (num_priv,), "priv_raw": (num_priv,),
+                  "actions": (num_actions,),
                   "mu": (num_actions,), "sigma": (num_actions,)}
         for name in self.FIELDS:
             setattr(self, name, torch.zeros(t, n, *shapes.get(name, ()), device=device))
@@ -118,15 +128,18 @@ class RolloutStorage:
     def clear(self) -> None:
         self.step = 0
 
-    def mini_batches(self, num_mini_batches: int, num_epochs: int) -> Iterator[dict[str, torch.Tensor]]:
+    def flat(self) -> dict[str, torch.Tensor]:
+        """Every field with (T, N) flattened to T * N rows."""
+        return {name: getattr(self, name).flatten(0, 1) for name in (*self.FIELDS, "returns", "advantages")}
+
+    def mini_batch_indices(self, num_mini_batches: int, num_epochs: int) -> Iterator[torch.Tensor]:
+        """Row indices into `flat()`: ``num_epochs`` shuffled passes of ``num_mini_batches`` batches each."""
         size = self.num_steps * self.num_envs
-        flat = {name: getattr(self, name).flatten(0, 1) for name in (*self.FIELDS, "returns", "advantages")}
         batch = size // num_mini_batches
         for _ in range(num_epochs):
             order = torch.randperm(size, device=self.returns.device)
             for i in range(num_mini_batches):
-                idx = order[i * batch : (i + 1) * batch]
-                yield {name: value[idx] for name, value in flat.items()}
+                yield order[i * batch : (i + 1) * batch]
 
 
 class PPO:
@@ -136,6 +149,7 @@ class PPO:
         self, num_obs: int, num_priv_obs: int, num_actions: int, num_envs: int, cfg: PPOConfig,
         device: torch.device | str = "cpu", action_low: torch.Tensor | None = None,
         action_high: torch.Tensor | None = None, actor: nn.Module | None = None,
+        mirror: MirroredEnv | None = None,
     ) -> None:
         self.cfg, self.device = cfg, torch.device(device)
         self.num_obs, self.num_priv_obs, self.num_actions = num_obs, num_priv_obs, num_actions
@@ -158,12 +172,19 @@ class PPO:
         self.storage = RolloutStorage(num_envs, cfg.num_steps_per_env, num_obs, num_priv_obs, num_actions, self.device)
         self.num_gradient_steps = 0
         self._pending: dict[str, torch.Tensor] = {}
+        # The composed actor's parts of the last explore() call: the objective's SA terms read the parts the
+        # env step was acted with, so the actor runs once per env step (FastSAC keeps the same attribute).
+        self.last_parts: dict[str, torch.Tensor] | None = None
+        if cfg.uses_symmetry and mirror is None:
+            raise ValueError("PPO symmetry needs an env with mirror_obs / mirror_priv_obs / mirror_actions")
+        self.mirror = mirror if cfg.uses_symmetry else None
 
     @classmethod
     def from_env(cls, env: VecEnv, cfg: PPOConfig, actor: nn.Module | None = None) -> PPO:
         low, high = env.action_bounds
+        mirror = env if cfg.uses_symmetry else None
         return cls(env.num_obs, env.num_privileged_obs, env.num_actions, env.num_envs, cfg, env.device, low, high,
-                   actor)
+                   actor, mirror)
 
     # ---------------------------------------------------------------- policy
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
@@ -172,8 +193,10 @@ class PPO:
     def normalize_priv(self, priv: torch.Tensor) -> torch.Tensor:
         return self.priv_obs_normalizer(priv) if self.cfg.obs_normalization else priv
 
-    def _actor_outputs(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor):
-        """(a_wave, mean, log_std, s): base action, residual head outputs and the residual's bound s."""
+    def _distribution_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor):
+        """(mu, sigma, parts): the distribution in raw action units and the composed actor's parts (None for a
+        plain actor). mu = a_wave + s tanh(mean), s the residual's bound."""
+        parts = None
         if self.composed:
             parts = self.actor.forward_parts(obs_norm, obs_raw)
             a_wave, mean, log_std = parts["a_wave"], parts["mean"], parts["log_std"]
@@ -182,15 +205,15 @@ class PPO:
             mean, log_std = self.actor(obs_norm)[:2]
             a_wave, scale = self.action_bias.expand_as(mean), None
         scale = self.action_scale if scale is None else torch.minimum(scale.to(self.device), self.action_scale)
-        return a_wave.float(), mean.float(), log_std.float(), scale.detach().expand_as(mean)
-
-    def distribution(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(mu, sigma), (N, A) each, in raw action units."""
-        a_wave, mean, log_std, scale = self._actor_outputs(obs_norm, obs_raw)
+        a_wave, mean, log_std, scale = a_wave.float(), mean.float(), log_std.float(), scale.detach().expand_as(mean)
         relative = self.noise_log_std.expand_as(mean) if self.cfg.noise_std_type == "parameter" else log_std
         relative = relative.clamp(*self.cfg.noise_log_std_bounds)
         noise_scale = scale if self.cfg.noise_reference == "bound" else torch.ones_like(scale)
-        return a_wave + scale * torch.tanh(mean), noise_scale * relative.exp()
+        return a_wave + scale * torch.tanh(mean), noise_scale * relative.exp(), parts
+
+    def distribution(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mu, sigma), (N, A) each, in raw action units."""
+        return self._distribution_parts(obs_norm, obs_raw)[:2]
 
     def clip_actions(self, actions: torch.Tensor) -> torch.Tensor:
         return torch.maximum(torch.minimum(actions, self.action_high), self.action_low)
@@ -205,9 +228,10 @@ class PPO:
     def explore(self, obs: torch.Tensor, priv: torch.Tensor) -> torch.Tensor:
         """Sample for data collection: remembers the transition's inputs; returns the clipped env action."""
         obs_norm, priv_norm = self.normalize(obs), self.normalize_priv(priv)
-        mu, sigma = self.distribution(obs_norm, obs)
+        mu, sigma, self.last_parts = self._distribution_parts(obs_norm, obs)
         actions = mu + sigma * torch.randn_like(mu)
-        self._pending = dict(obs_norm=obs_norm, obs_raw=obs, priv_norm=priv_norm, actions=actions, mu=mu, sigma=sigma,
+        self._pending = dict(obs_norm=obs_norm, obs_raw=obs, priv_norm=priv_norm, priv_raw=priv, actions=actions,
+                             mu=mu, sigma=sigma,
                              values=self.critic(priv_norm).squeeze(-1), log_probs=gaussian_log_prob(actions, mu, sigma))
         return self.clip_actions(actions)
 
@@ -244,35 +268,67 @@ class PPO:
         adv = st.returns - st.values
         st.advantages = (adv - adv.mean()) / (adv.std() + 1e-8)
 
+    @torch.no_grad()
+    def _mirrored_rollout(self, flat: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The rollout's left/right mirror image. Rewards, dones, returns and advantages are mirror-invariant;
+        mu, sigma, log-probs and values are the current (= behaviour: no update has run since collection)
+        policy's and critic's at the mirrored states, so the mirrored half's ratio starts at exactly 1 too.
+        (rsl_rl repeats the original log-probs instead, which is exact only for a symmetric policy.)"""
+        m = self.mirror
+        obs_raw, priv_raw = m.mirror_obs(flat["obs_raw"]), m.mirror_priv_obs(flat["priv_raw"])
+        obs_norm, priv_norm = self.normalize(obs_raw), self.normalize_priv(priv_raw)
+        actions = m.mirror_actions(flat["actions"])
+        mu, sigma = self.distribution(obs_norm, obs_raw)
+        return dict(flat, obs_norm=obs_norm, obs_raw=obs_raw, priv_norm=priv_norm, priv_raw=priv_raw, actions=actions,
+                    mu=mu, sigma=sigma, log_probs=gaussian_log_prob(actions, mu, sigma),
+                    values=self.critic(priv_norm).squeeze(-1))
+
     def update(self) -> dict[str, torch.Tensor]:
-        """Epochs of clipped-surrogate steps over the full rollout; clears it. Returns 0-dim tensor means."""
+        """Epochs of clipped-surrogate steps over the full rollout; clears it. Returns 0-dim tensor means.
+
+        With symmetry, every mini-batch is followed by its mirror image: `symmetry_augmentation` trains the
+        surrogate and value losses on both halves, `symmetry_loss_coef` adds ||mu(m(s)) - m(mu(s))||^2 (the
+        original half's mirrored mean detached, as in rsl_rl). The KL of the lr schedule is the original half's.
+        """
         cfg, st = self.cfg, self.storage
         if st.step != st.num_steps:
             raise RuntimeError(f"rollout holds {st.step} of {st.num_steps} steps")
+        flat = st.flat()
+        mirrored = self._mirrored_rollout(flat) if self.mirror is not None else None
         sums: dict[str, torch.Tensor] = {}
         count = 0
-        for batch in st.mini_batches(cfg.num_mini_batches, cfg.num_learning_epochs):
+        for idx in st.mini_batch_indices(cfg.num_mini_batches, cfg.num_learning_epochs):
+            n = len(idx)
+            batch = {name: value[idx] for name, value in flat.items()}
+            if mirrored is not None:
+                batch = {name: torch.cat([value, mirrored[name][idx]]) for name, value in batch.items()}
             mu, sigma = self.distribution(batch["obs_norm"], batch["obs_raw"])
-            log_prob = gaussian_log_prob(batch["actions"], mu, sigma)
-            entropy = (sigma.log() + 0.5 * math.log(2 * math.pi * math.e)).sum(-1)
-            values = self.critic(batch["priv_norm"]).squeeze(-1)
+            rows = slice(None) if mirrored is not None and cfg.symmetry_augmentation else slice(0, n)
+            log_prob = gaussian_log_prob(batch["actions"][rows], mu[rows], sigma[rows])
+            entropy = (sigma[rows].log() + 0.5 * math.log(2 * math.pi * math.e)).sum(-1)
+            values = self.critic(batch["priv_norm"][rows]).squeeze(-1)
             with torch.no_grad():
-                kl = gaussian_kl(batch["mu"], batch["sigma"], mu, sigma).mean()
+                kl = gaussian_kl(batch["mu"][:n], batch["sigma"][:n], mu[:n], sigma[:n]).mean()
                 if cfg.schedule == "adaptive":
                     self._adapt_learning_rate(float(kl))
-            ratio = torch.exp(log_prob - batch["log_probs"])
-            adv = batch["advantages"]
+            ratio = torch.exp(log_prob - batch["log_probs"][rows])
+            adv = batch["advantages"][rows]
             surrogate = torch.max(-adv * ratio, -adv * ratio.clamp(1 - cfg.clip_param, 1 + cfg.clip_param)).mean()
+            old_values, returns = batch["values"][rows], batch["returns"][rows]
             if cfg.use_clipped_value_loss:
-                clipped = batch["values"] + (values - batch["values"]).clamp(-cfg.clip_param, cfg.clip_param)
-                value_loss = torch.max((values - batch["returns"]).square(),
-                                       (clipped - batch["returns"]).square()).mean()
+                clipped = old_values + (values - old_values).clamp(-cfg.clip_param, cfg.clip_param)
+                value_loss = torch.max((values - returns).square(), (clipped - returns).square()).mean()
             else:
-                value_loss = (values - batch["returns"]).square().mean()
+                value_loss = (values - returns).square().mean()
             loss = surrogate + cfg.value_loss_coef * value_loss - cfg.entropy_coef * entropy.mean()
             terms = {"surrogate_loss": surrogate, "value_loss": value_loss, "entropy": entropy.mean()}
+            if mirrored is not None:
+                symmetry_loss = (mu[n:] - self.mirror.mirror_actions(mu[:n]).detach()).square().mean()
+                if cfg.symmetry_loss_coef > 0:
+                    loss = loss + cfg.symmetry_loss_coef * symmetry_loss
+                terms["symmetry_loss"] = symmetry_loss
             if hasattr(self.actor, "auxiliary_loss"):  # e.g. GaitSpan's coefficient anchor on its memory
-                inputs = (batch["obs_norm"], batch["obs_raw"]) if self.composed else (batch["obs_norm"],)
+                inputs = (batch["obs_norm"][:n], batch["obs_raw"][:n]) if self.composed else (batch["obs_norm"][:n],)
                 aux = self.actor.auxiliary_loss(*inputs)
                 loss = loss + aux
                 terms["auxiliary_loss"] = aux
@@ -285,7 +341,7 @@ class PPO:
             self.num_gradient_steps += 1
             with torch.no_grad():
                 terms.update(approx_kl=kl, clip_fraction=((ratio - 1).abs() > cfg.clip_param).float().mean(),
-                             noise_std=sigma.mean())
+                             noise_std=sigma[:n].mean())
             for key, value in terms.items():
                 sums[key] = sums.get(key, 0.0) + value.detach()
             count += 1

@@ -20,10 +20,10 @@ Variant = Literal["gaitspan", "vanilla", "single_scale_16", "global", "hard_part
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": dict(algo="fastsac", envs=4096, actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=0,
                   residual_range=None, residual_range_run=None, residual_log_std_init=None,
-                  tracking_sigma_speed_ref=0.0, feet_phase="always"),
+                  tracking_sigma_speed_ref=0.0, feet_phase="always", ppo_symmetry="off"),
     "cpu": dict(algo="ppo", envs=256, actor_lr=1e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=300,
                 residual_range=0.1, residual_range_run=1.5, residual_log_std_init=-4.0,
-                tracking_sigma_speed_ref=1.0, feet_phase="walking"),
+                tracking_sigma_speed_ref=1.0, feet_phase="walking", ppo_symmetry="off"),
 }
 
 
@@ -97,6 +97,9 @@ class Grow:
     ppo_desired_kl: float | None = None
     """PPO target KL of the adaptive learning rate (None: rsl_rl's 0.01). The policy's drift away from the seed
     is bounded by it: measured on 2 cores, the lr sits at 1-2e-5 with KL 0.013 and the residual grows linearly."""
+    ppo_symmetry: Literal["off", "augment", "loss", "both"] | None = None
+    """PPO left/right symmetry (rsl_rl's extension): augment trains on every mini-batch's mirror image too, loss
+    adds ||mu(mirror(s)) - mirror(mu(s))||^2 (weight 1), both does both (paper: off, cpu: off)."""
     actor_warmup_updates: int | None = None
     """FastSAC critic-only updates before the actor moves (paper: 0, cpu: 300)."""
     residual_range: float | None = None

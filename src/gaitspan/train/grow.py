@@ -70,6 +70,9 @@ def learner(cfg: Grow):
             ppo_cfg.init_noise_log_std = cfg.ppo_noise_log_std
         if cfg.ppo_desired_kl is not None:
             ppo_cfg.desired_kl = cfg.ppo_desired_kl
+        symmetry = cfg.ppo_symmetry or "off"
+        ppo_cfg.symmetry_augmentation = symmetry in ("augment", "both")
+        ppo_cfg.symmetry_loss_coef = 1.0 if symmetry in ("loss", "both") else 0.0
         return ppo_cfg, OnPolicyRunner
     from gaitspan.algos.fastsac import fastsac_preset
 
