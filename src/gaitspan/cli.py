@@ -12,6 +12,7 @@ import contextlib
 import dataclasses
 import datetime
 import io
+import math
 import os
 import re
 import shlex
@@ -257,19 +258,35 @@ SUBCOMMANDS = {
 
 def results_dir(kind: str, out: Path | None, policies: list[tuple[str, Path]], marker: str, overwrite: bool) -> Path:
     """``out``, unless it holds earlier results (``marker``) and ``overwrite`` is off; by default a new folder
-    ``{kind}-DATE-TIME`` next to the first policy (or under ``out/`` when that is an asset or not writable)."""
+    ``{kind}-DATE-TIME`` next to the first policy (under ``out/`` when that is an asset, a file git tracks,
+    e.g. in zoo/, or not writable). The folder is created and checked writable before any work."""
+    from gaitspan.run_folder import ensure_writable
+
     if out is not None:
         if (out / marker).exists() and not overwrite:
             raise UsageError(f"{out} already holds {marker}: pass --overwrite to replace it, or another --out")
-        return out
+        return ensure_writable(out)  # before the sweep, so no work is lost to an unwritable folder
     first = Path(policies[0][1]).absolute()
-    parent = first.parent if os.access(first.parent, os.W_OK) and not _is_asset(first) else Path("out")
+    beside = os.access(first.parent, os.W_OK) and not _is_asset(first) and not _is_tracked(first)
+    parent = first.parent if beside else Path("out")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     path, n = parent / f"{kind}-{stamp}", 1
     while path.exists():
         n += 1
         path = parent / f"{kind}-{stamp}-{n}"
-    return path
+    return ensure_writable(path)
+
+
+def _is_tracked(path: Path) -> bool:
+    """A file git tracks (a zoo policy): results go under out/ then, not into the repository tree."""
+    import subprocess
+
+    try:
+        done = subprocess.run(["git", "-C", str(path.parent), "ls-files", "--error-unmatch", path.name],
+                              capture_output=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return done.returncode == 0
 
 
 def _is_asset(path: Path) -> bool:
@@ -286,6 +303,41 @@ NON_NEGATIVE = {"warmup", "threads", "torch-threads", "snapshot-minutes"}
 NON_EMPTY = {"policy", "speeds"}
 INPUT_FILES = {"policy", "seed-policy", "old"}
 INPUT_DIRS = {"log-dir"}
+SPEED_LISTS = {"speeds", "terrain-speeds"}
+MAX_COMMAND_SPEED = 6.0  # m/s: no humanoid here runs faster; beyond the trained range a speed is OOD, not refused
+MAX_ENVS = 65536  # per batched env: larger is a typo, not a run
+# Memory of one env in an eval rollout on the CPU backend: ~25 kB of physics state plus the recorded rollout,
+# ~0.8 kB per control step (measured on G1-29: 8 and 128 envs x 2 speeds x 6 s peaked at 851 and 909 MB). A run needs about the physics part.
+ENV_STATE_BYTES = 25_000
+ROLLOUT_BYTES_PER_STEP = 800
+
+
+def _available_memory() -> int | None:
+    """MemAvailable of /proc/meminfo in bytes (None where there is none)."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _check_memory(opts: dict[str, object]) -> None:
+    """Refuse a size whose estimated memory exceeds what the machine has free (CPU backend)."""
+    envs = opts.get("--envs", opts.get("--num-envs"))
+    if not isinstance(envs, int) or opts.get("--backend", "cpu") != "cpu":
+        return
+    speeds = opts.get("--speeds")
+    total = envs * (len(speeds) if isinstance(speeds, tuple) and "--policy" in opts else 1)
+    per_env = ENV_STATE_BYTES
+    seconds = opts.get("--seconds")
+    if "--policy" in opts and isinstance(seconds, (int, float)):  # eval/report: the rollout is recorded
+        per_env += int(seconds / 0.02) * ROLLOUT_BYTES_PER_STEP
+    need, free = total * per_env, _available_memory()
+    if free is not None and need > 0.8 * free:
+        raise UsageError(f"--envs {envs}: about {need / 1e9:.1f} GB for {total} envs, but {free / 1e9:.1f} GB is "
+                         f"free; pass fewer --envs")
 
 
 def options(cmd, prefix: str = "") -> dict[str, object]:
@@ -331,12 +383,23 @@ def check_options(cmd) -> None:
                     raise UsageError(f"{flag}: file not found: {path}")
         if key in INPUT_DIRS and not Path(value).is_dir():
             raise UsageError(f"{flag}: folder not found: {value}")
+        if key in ("envs", "num-envs") and isinstance(value, int) and value > MAX_ENVS:
+            raise UsageError(f"{flag} {value} is more than {MAX_ENVS} envs in one batch; pass fewer")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UsageError(f"{flag} must be a finite number, got {value}")
+        if key in SPEED_LISTS and isinstance(value, tuple):
+            for speed in value:
+                if not (math.isfinite(speed) and 0.0 <= speed <= MAX_COMMAND_SPEED):
+                    raise UsageError(f"{flag}: {speed:g} m/s is not a forward speed in [0, {MAX_COMMAND_SPEED:g}]")
+        if key == "max-speed" and isinstance(value, (int, float)) and value > MAX_COMMAND_SPEED:
+            raise UsageError(f"{flag} {value:g} m/s is beyond {MAX_COMMAND_SPEED:g} m/s, faster than any humanoid runs")
     seconds, warmup = opts.get("--seconds"), opts.get("--warmup")
     if isinstance(seconds, (int, float)) and isinstance(warmup, (int, float)) and seconds <= warmup:
         raise UsageError(f"--seconds {seconds:g} leaves nothing to measure after the {warmup:g} s warm-up: "
                          f"pass --seconds above {warmup:g}, or a shorter --warmup")
     if "--steps" in opts and "--seconds" in opts and opts["--steps"] is None and opts["--seconds"] is None:
         raise UsageError("no budget: give --seconds or --steps (or both)")
+    _check_memory(opts)
 
 
 # ----------------------------------------------------------------------------- entry point
@@ -382,6 +445,22 @@ def parse(argv: list[str] | None):
     return cmd
 
 
+TRAINING_COMMANDS = (Grow, TrainSeed, Compare)
+
+
+def run_command(cmd) -> int:
+    """cmd.run(); a training command first claims its --out (`gaitspan.run_folder`: refuses to mix runs, a
+    --resume without a checkpoint, a second process on the folder); rank 0 claims it for all ranks."""
+    if not isinstance(cmd, TRAINING_COMMANDS) or int(os.environ.get("RANK", "0")) != 0:
+        return int(cmd.run() or 0)
+    from gaitspan.run_folder import claimed_run_folder
+
+    checkpoints = ("compare.json", "*/last.pt") if isinstance(cmd, Compare) else ("last.pt",)
+    with claimed_run_folder(cmd.out, resume=cmd.resume, overwrite=cmd.overwrite, checkpoints=checkpoints,
+                            lock=not isinstance(cmd, Compare)):  # compare locks each method's folder
+        return int(cmd.run() or 0)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         cmd = parse(argv)
@@ -393,10 +472,13 @@ def main(argv: list[str] | None = None) -> int:
             from gaitspan.train.distributed import init_distributed
 
             init_distributed()
-        return int(cmd.run() or 0)
+        return run_command(cmd)
     except GaitSpanError as err:  # bad input: one clear line, no traceback
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # what a run had saved stays saved (runners checkpoint on Ctrl-C)
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -334,3 +334,22 @@ def test_symmetry_without_mirror_functions_is_refused():
     env = NoMirror(4)
     with pytest.raises(ValueError, match="mirror"):
         PPO(env.num_obs, env.num_privileged_obs, env.num_actions, 4, tiny_cfg(symmetry_augmentation=True))
+
+
+def test_explore_keeps_the_parts_it_acted_with_for_the_objective():
+    """The SA terms read agent.last_parts: the composed actor runs once per env step, and they are the parts
+    of the very observation the env step was acted on."""
+    env = PointMassReach(8)
+    actor = FakeComposedActor(env.num_obs, env.num_actions)
+    agent = PPO.from_env(env, tiny_cfg(), actor)
+    obs, priv = env.reset()
+    agent.observe(obs, priv)
+    calls = []
+    original = actor.forward_parts
+    actor.forward_parts = lambda *a: calls.append(1) or original(*a)
+    agent.explore(obs, priv)
+    assert len(calls) == 1
+    expected = original(agent.normalize(obs), obs)
+    for key, value in expected.items():
+        torch.testing.assert_close(agent.last_parts[key], value)
+    assert agent._pending["mu"].shape == expected["a_wave"].shape

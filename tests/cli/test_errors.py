@@ -27,6 +27,17 @@ CASES = [
     ("not-a-number", ["eval", "--policy", "{seed}", "--envs", "many"], "--envs"),
     ("unknown-sim", ["report", "--policy", "{seed}", "--sim2sim", "bullet"], "official"),
     ("no-command", [], "eval"),
+    ("eval-speed-nan", ["eval", "--policy", "{seed}", "--speeds", "nan"], "--speeds"),
+    ("eval-speed-negative", ["eval", "--policy", "{seed}", "--speeds", "0.5", "-1"], "-1"),
+    ("eval-speed-100", ["eval", "--policy", "{seed}", "--speeds", "100"], "--speeds"),
+    ("eval-envs-huge", ["eval", "--policy", "{seed}", "--envs", "100000"], "--envs"),
+    ("grow-max-speed-100", ["grow", "--max-speed", "100", "--out", "{tmp}"], "--max-speed"),
+    ("eval-out-unwritable", ["eval", "--policy", "{seed}", "--out", "/proc/x"], "/proc/x"),
+    ("grow-out-unwritable", ["grow", *QUICK, "--out", "/proc/x"], "/proc/x"),
+    ("grow-existing-run", ["grow", *QUICK, "--out", "{run}"], "--overwrite"),
+    ("train-seed-existing-run", ["train-seed", *QUICK, "--out", "{run}"], "--resume"),
+    ("compare-existing-run", ["compare", "--steps", "1", "--out", "{run}"], "already holds a run"),
+    ("grow-resume-empty", ["grow", "--resume", *QUICK, "--out", "{tmp}/typo"], "no checkpoint"),
 ]
 
 
@@ -34,7 +45,11 @@ CASES = [
 def test_bad_input_is_one_line_and_exit_code_2(argv, names, tmp_path, g1_seed_path, run_gaitspan):
     text = tmp_path / "text.onnx"
     text.write_text("this is not an ONNX graph\n")
-    args = [a.format(seed=g1_seed_path, text=text, tmp=tmp_path) for a in argv]
+    run = tmp_path / "run"  # a folder holding an earlier run
+    run.mkdir()
+    (run / "last.pt").write_bytes(b"an earlier run's checkpoint")
+    (run / "compare.json").write_text("{}")
+    args = [a.format(seed=g1_seed_path, text=text, tmp=tmp_path, run=run) for a in argv]
     done = run_gaitspan(*args, cwd=tmp_path)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
@@ -42,3 +57,5 @@ def test_bad_input_is_one_line_and_exit_code_2(argv, names, tmp_path, g1_seed_pa
     assert len(lines) == 1 and lines[0].startswith("error: "), done.stderr
     assert names in lines[0]
     assert not (tmp_path / "policy.pt").exists()  # nothing ran to the end
+    assert (run / "last.pt").read_bytes() == b"an earlier run's checkpoint" and sorted(p.name for p in run.iterdir()) \
+        == ["compare.json", "last.pt"]  # a refused command changes nothing on disk

@@ -200,7 +200,9 @@ def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, 
     assert "skipped" not in first
 
     policies = {m: (out / m / "policy.pt").stat().st_mtime_ns for m in trained + ["multi_experts"]}
-    assert main(args) == 0
+    assert main(args) == 2  # an existing comparison continues only with --resume
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume"]) == 0
     second = capsys.readouterr().out
     assert second.count("skipped (budget spent)") == len(METHOD_NAMES) - 2  # all but the seed and slip3
     assert "slip3: gaitspan's run" in first and "slip3: gaitspan's run" in second
@@ -253,3 +255,21 @@ def test_every_ablation_trains_something_different(tmp_path):
         sorted([a, b]) for a, b in SAME_RUN.items())
     vanilla = grow_config(cfg, "vanilla", tmp_path).resolved()
     assert actor_config(vanilla, (8,)).variant == "vanilla" and grow_env_config(vanilla, ()).rewards.hslip is None
+
+
+def test_a_method_another_process_trains_is_skipped_not_mixed(tmp_path):
+    """Two compare processes over one folder train different methods: each method folder has one owner."""
+    from gaitspan.config.compare import Compare
+    from gaitspan.run_folder import LOCK_NAME
+    from gaitspan.train.compare import train_method
+
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / "vanilla").mkdir()
+        (tmp_path / "vanilla" / LOCK_NAME).write_text(f"{sleeper.pid}\n")
+        run = train_method(Compare(methods=("vanilla",), steps=24, envs=2, out=tmp_path), "vanilla")
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert run == {"policy": None, "status": "skipped (another process is training it)"}
+    assert sorted(p.name for p in (tmp_path / "vanilla").iterdir()) == [LOCK_NAME]

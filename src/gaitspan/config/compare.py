@@ -142,6 +142,11 @@ class Compare:
     """amp: envs of the seed rollouts."""
     keep_pdf: bool = False
     """Also keep each figure's PDF next to its PNG."""
+    resume: bool = False
+    """Continue the comparison in --out: finished methods are skipped, interrupted ones resume, a larger budget
+    trains on."""
+    overwrite: bool = False
+    """Delete the comparison already in --out and start a new one (without it, an existing one is refused)."""
     out: Path = Path("runs/compare")
     """Comparison folder: one subfolder per method, summary.csv, figures/, report.html."""
 

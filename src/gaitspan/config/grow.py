@@ -119,6 +119,8 @@ class Grow:
     """Domain randomisation (the paper's table)."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint (buffer, curves, curriculum and RNG included)."""
+    overwrite: bool = False
+    """Delete the run already in --out and start a new one (without it, an existing run is refused)."""
     checkpoint_minutes: float = 5.0
     """Minutes between checkpoints."""
     snapshot_minutes: float = 5.0

@@ -19,6 +19,7 @@ from gaitspan.config.compare import BASELINES, GROW_FLAGS, MULTI_EXPERT_BANDS, S
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.errors import GaitSpanError
+from gaitspan.run_folder import FolderLockedError, folder_lock
 from gaitspan.safe_io import load_plain
 from gaitspan.train.baselines import (
     INTERRUPTED,
@@ -84,6 +85,14 @@ def train_method(cfg: Compare, method: str) -> dict:
         return {"policy": policy, "status": f"{out.name}'s run (the same flags)"}
     if budget_spent(out, cfg.steps, cfg.budget_seconds):
         return {"policy": policy, "status": "skipped (budget spent)"}
+    try:
+        with folder_lock(out):  # a second compare process trains other methods meanwhile
+            return _train_locked(cfg, method, out, policy)
+    except FolderLockedError:
+        return {"policy": None, "status": "skipped (another process is training it)"}
+
+
+def _train_locked(cfg: Compare, method: str, out: Path, policy: Path) -> dict:
     grow = grow_config(cfg, method if method in GROW_FLAGS else "gaitspan", out)
     start = time.perf_counter()
     if method in GROW_FLAGS:

@@ -118,6 +118,8 @@ def run_grow(cfg: Grow) -> int:
     path = save_policy(runner, actor, cfg.out / "policy.pt", seed_file=seed_path)
     snapshots(runner, force=True)
     print(f"grown policy: {path}")
+    if result.status == "interrupted":  # Ctrl-C: checkpoint and policy saved; --resume continues the run
+        return 130
     if cfg.summary:
         from gaitspan.eval.summary import grow_summary
 

@@ -39,6 +39,8 @@ class TrainSeed:
     """Training ground."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint."""
+    overwrite: bool = False
+    """Delete the run already in --out and start a new one (without it, an existing run is refused)."""
     checkpoint_minutes: float = 5.0
     """Minutes between checkpoints (written atomically)."""
     out: Path = Path("runs/seed")

@@ -1,0 +1,128 @@
+"""Output folders of the commands: checked writable before any work, and a training run's folder claimed.
+
+A training command (grow, train-seed, compare) claims its ``--out`` for the whole run:
+
+* a folder that already holds a run is refused unless ``--resume`` (continue it) or ``--overwrite`` (delete it
+  and start over) is given, so two runs never mix their checkpoints, logs and snapshots;
+* ``--resume`` on a folder without a checkpoint is refused (a mistyped folder would silently start afresh);
+* a lock file (``.gaitspan.lock``, holding the PID) refuses a second process on the same folder; a lock
+  left by a process that no longer runs is taken over.
+
+Every refusal is a `RunFolderError` (one line, exit code 2) raised before the folder is touched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from gaitspan.errors import GaitSpanError
+
+LOCK_NAME = ".gaitspan.lock"
+# Files that say "a run lives here" (TensorBoard event files too, matched by prefix).
+RUN_MARKERS = ("last.pt", "replay.pt", "policy.pt", "seed.pt", "config.json", "compare.json")
+EVENTS_PREFIX = "events.out.tfevents"
+
+
+class RunFolderError(GaitSpanError, ValueError):
+    """An output folder a command may not use as asked."""
+
+
+class FolderLockedError(RunFolderError):
+    """Another live process holds the folder's lock."""
+
+
+def ensure_writable(folder: Path) -> Path:
+    """Create ``folder`` (and its parents) and prove a file can be written there; RunFolderError otherwise."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as err:
+        raise RunFolderError(f"cannot write to {folder}: {err.strerror or err}; pass another --out") from None
+    return folder
+
+
+def run_marker(folder: Path) -> str | None:
+    """The first file in ``folder`` that belongs to a run (see RUN_MARKERS), or None."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    for name in RUN_MARKERS:
+        if (folder / name).exists():
+            return name
+    return next((p.name for p in folder.glob(f"{EVENTS_PREFIX}*")), None)
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def _take_lock(folder: Path) -> Path:
+    lock = folder / LOCK_NAME
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if _pid_alive(pid) and pid != os.getpid():
+                raise FolderLockedError(f"another gaitspan process (pid {pid}) is using {folder} ({lock}); wait for "
+                                     f"it, stop it, or pass another --out") from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        except OSError as err:
+            raise RunFolderError(f"cannot write to {folder}: {err.strerror or err}; pass another --out") from None
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        return lock
+    raise RunFolderError(f"could not take the lock {lock}")
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[Path]:
+    """``with folder_lock(out):`` only this process trains in ``out`` (RunFolderError if another does)."""
+    lock = _take_lock(ensure_writable(folder))
+    try:
+        yield lock
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def claimed_run_folder(folder: Path, *, resume: bool, overwrite: bool, checkpoints: Sequence[str] = ("last.pt",),
+                       lock: bool = True) -> Iterator[Path]:
+    """``with claimed_run_folder(out, resume=..., overwrite=...):`` the run. ``checkpoints``: glob patterns
+    (relative to the folder) of which one must match for ``--resume``. ``lock=False`` leaves locking to the
+    caller (compare locks each method's folder, so two processes can train different methods of one comparison)."""
+    folder = Path(folder)
+    if resume and overwrite:
+        raise RunFolderError("--resume continues the run in --out and --overwrite deletes it: pass one of them")
+    marker = run_marker(folder)
+    if resume and not any(any(folder.glob(pattern)) for pattern in checkpoints):
+        raise RunFolderError(f"--resume: {folder} holds no checkpoint ({', '.join(checkpoints)}); drop --resume "
+                             f"to start a new run there, or pass the run's folder as --out")
+    if not resume and marker is not None and not overwrite:
+        raise RunFolderError(f"{folder} already holds a run ({marker}): pass --resume to continue it, --overwrite "
+                             f"to replace it, or another --out")
+    with folder_lock(folder) if lock else contextlib.nullcontext(ensure_writable(folder)) as held:
+        if overwrite and marker is not None:
+            for path in folder.iterdir():
+                if path != held and path.name != LOCK_NAME:
+                    shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
+        yield folder

@@ -1,0 +1,77 @@
+"""Run folders: refused reuse, --resume without a checkpoint, a second process, unwritable folders."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+
+import pytest
+
+from gaitspan.run_folder import LOCK_NAME, RunFolderError, claimed_run_folder, ensure_writable
+
+
+def _checksums(folder):
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_a_new_folder_is_claimed_and_released(tmp_path):
+    out = tmp_path / "run"
+    with claimed_run_folder(out, resume=False, overwrite=False):
+        assert (out / LOCK_NAME).read_text().strip() == str(os.getpid())
+    assert out.is_dir() and not (out / LOCK_NAME).exists()
+
+
+def test_an_existing_run_is_refused_and_left_as_it_was(tmp_path):
+    (tmp_path / "last.pt").write_bytes(b"checkpoint")
+    (tmp_path / "policy.pt").write_bytes(b"policy")
+    before = _checksums(tmp_path)
+    with pytest.raises(RunFolderError, match=r"already holds a run \(last.pt\): pass --resume .* --overwrite"):
+        with claimed_run_folder(tmp_path, resume=False, overwrite=False):
+            pytest.fail("the run must not start")
+    assert _checksums(tmp_path) == before
+
+
+def test_overwrite_deletes_the_old_run_and_resume_keeps_it(tmp_path):
+    (tmp_path / "last.pt").write_bytes(b"checkpoint")
+    (tmp_path / "snapshots").mkdir()
+    (tmp_path / "snapshots" / "step_1.pt").write_bytes(b"x")
+    with claimed_run_folder(tmp_path, resume=True, overwrite=False):
+        assert (tmp_path / "last.pt").exists()
+    with claimed_run_folder(tmp_path, resume=False, overwrite=True):
+        assert sorted(p.name for p in tmp_path.iterdir()) == [LOCK_NAME]
+    with pytest.raises(RunFolderError, match="pass one of them"):
+        with claimed_run_folder(tmp_path, resume=True, overwrite=True):
+            pass
+
+
+def test_resume_without_a_checkpoint_is_an_error(tmp_path):
+    for folder in (tmp_path / "typo", tmp_path):
+        with pytest.raises(RunFolderError, match="holds no checkpoint"):
+            with claimed_run_folder(folder, resume=True, overwrite=False):
+                pass
+    assert not (tmp_path / "typo").exists()
+
+
+def test_a_second_process_on_the_folder_is_refused_and_a_stale_lock_taken_over(tmp_path):
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / LOCK_NAME).write_text(f"{sleeper.pid}\n")
+        with pytest.raises(RunFolderError, match=f"another gaitspan process \\(pid {sleeper.pid}\\)"):
+            with claimed_run_folder(tmp_path, resume=False, overwrite=False):
+                pass
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    with claimed_run_folder(tmp_path, resume=False, overwrite=False):  # its process is gone: stale
+        assert (tmp_path / LOCK_NAME).read_text().strip() == str(os.getpid())
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="needs /proc")
+def test_an_unwritable_folder_is_one_clear_error():
+    with pytest.raises(RunFolderError, match=r"cannot write to /proc/x"):
+        ensure_writable("/proc/x")
+    with pytest.raises(RunFolderError, match=r"cannot write to /proc/x"):
+        with claimed_run_folder("/proc/x", resume=False, overwrite=False):
+            pass
