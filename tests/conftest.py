@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from gaitspan.assets import find_asset
+from gaitspan.assets import MissingAssetError, assets_root, find_asset
 from gaitspan.config.grow import Grow
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
@@ -25,6 +25,47 @@ os.environ.setdefault("GAITSPAN_AUTO_DOWNLOAD", "0")
 sys.path.insert(0, str(Path(__file__).parent))  # tests import their helpers (toy_envs) by module name
 
 G1_SEED = "seeds/holosoma/fastsac_g1_29dof.onnx"  # the released G1-29 seed, relative to the assets folder
+
+
+# ------------------------------------------------------------------ tests that need the robot models and seeds
+def _assets_missing() -> str | None:
+    try:
+        assets_root()
+    except MissingAssetError as err:
+        return str(err)
+    return None
+
+
+ASSETS_MISSING = _assets_missing()
+SKIP_REASON = ("needs the robot models and released seeds (set GAITSPAN_ASSETS to a folder holding them, e.g. "
+               "../shared, or run `gaitspan assets download`)")
+ASSET_FIXTURES = {"g1_seed_path", "g1_seed", "make_grow_setup", "run_gaitspan"}  # subprocesses need them too
+
+
+def pytest_collection_modifyitems(config, items):
+    """Without assets, tests whose fixtures need them are skipped with one reason, not failed."""
+    if ASSETS_MISSING is None:
+        return
+    skip = pytest.mark.skip(reason=SKIP_REASON)
+    for item in items:
+        if ASSET_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(skip)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_setup(item):
+    try:
+        return (yield)
+    except MissingAssetError:  # a fixture built a robot model: no assets here
+        pytest.skip(SKIP_REASON)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    try:
+        return (yield)
+    except MissingAssetError:
+        pytest.skip(SKIP_REASON)
 
 
 @pytest.fixture

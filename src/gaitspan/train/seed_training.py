@@ -1,4 +1,4 @@
-"""Train a walking seed with FastSAC, and turn the trained actor into a `SeedPolicy` (checkpoint + ONNX).
+"""Train a walking seed with FastSAC or PPO, and turn the trained actor into a `SeedPolicy` (checkpoint + ONNX).
 
 The seed uses the released seeds' conventions (observation layout, gait clock, action scale, 50 Hz), so a
 project seed is loaded and grown exactly like `fastsac_g1_29dof.onnx`.
@@ -22,19 +22,28 @@ from gaitspan.train.runner import RunConfig, Runner, write_run_config
 from gaitspan.train.seed_training_config import TrainSeed
 
 
+DEFAULT_ENVS = {"fastsac": 128, "ppo": 256}
+
+
 def train_seed(cfg: TrainSeed) -> int:
-    """Run `gaitspan train-seed`: FastSAC on the walking objective, then export the actor as seed.pt / seed.onnx."""
+    """Run `gaitspan train-seed`: FastSAC or PPO on the walking objective, then export the deterministic actor
+    as seed.pt / seed.onnx. Returns the exit code (1: NaN guard, 130: interrupted, the files still written)."""
+    if cfg.envs is None:
+        cfg = dataclasses.replace(cfg, envs=DEFAULT_ENVS[cfg.algo])
     env = LocomotionEnv(seed_env_config(cfg))
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    runner = Runner(
-        env, fastsac_preset(cfg.preset),
-        RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
-                  checkpoint_every_minutes=cfg.checkpoint_minutes),
-        cfg.out,
-    )
+    run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
+                        checkpoint_every_minutes=cfg.checkpoint_minutes)
+    if cfg.algo == "ppo":
+        from gaitspan.algos.ppo import ppo_preset
+        from gaitspan.train.onpolicy_runner import OnPolicyRunner
+
+        runner = OnPolicyRunner(env, ppo_preset(cfg.preset), run_cfg, cfg.out)
+    else:
+        runner = Runner(env, fastsac_preset(cfg.preset), run_cfg, cfg.out)
     write_run_config(cfg.out, train_seed=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
-                     fastsac=dataclasses.asdict(runner.agent_cfg))
+                     learner=dataclasses.asdict(runner.agent_cfg))
     result = runner.learn()
     if result.status == "nan":
         return 1
@@ -42,7 +51,7 @@ def train_seed(cfg: TrainSeed) -> int:
         return 0
     pt, onnx = export_seed(runner.agent, env, cfg.out / "seed")
     print(f"seed policy: {pt} and {onnx}")
-    return 0
+    return 130 if result.status == "interrupted" else 0
 
 
 def seed_env_config(cfg: TrainSeed) -> EnvConfig:
@@ -55,8 +64,9 @@ def seed_env_config(cfg: TrainSeed) -> EnvConfig:
     return env_cfg
 
 
-def actor_mlp(agent: FastSAC) -> tuple[MLPSpec, dict[str, torch.Tensor]]:
-    """The deterministic FastSAC actor as an `MLPSpec`: normalise -> trunk -> mean head -> tanh -> bounds."""
+def actor_mlp(agent) -> tuple[MLPSpec, dict[str, torch.Tensor]]:
+    """The deterministic actor (FastSAC's or PPO's plain `GaussianActor`: both act bias + scale tanh(mean)) as an
+    `MLPSpec`: normalise -> trunk -> mean head -> tanh -> bounds."""
     actor = agent.actor
     if not isinstance(actor, GaussianActor):
         raise TypeError("only a plain GaussianActor exports as a seed")
@@ -69,7 +79,10 @@ def actor_mlp(agent: FastSAC) -> tuple[MLPSpec, dict[str, torch.Tensor]]:
         state[f"norms.{i}.weight"], state[f"norms.{i}.bias"] = norm.weight, norm.bias
     normalise = agent.cfg.obs_normalization
     if normalise:
-        state["obs_mean"], state["obs_std"] = agent.obs_normalizer.mean, agent.obs_normalizer.std
+        # The learner normalises with std + eps (EmpiricalNormalizer); the seed graph divides by what it is given.
+        # (Its +-clip at 10 std is left out: the released seeds' graph form has no clip.)
+        norm = agent.obs_normalizer
+        state["obs_mean"], state["obs_std"] = norm.mean, norm.std + norm.eps
     state["action_scale"], state["action_bias"] = agent.action_scale, agent.action_bias
     spec = MLPSpec(
         obs_dim=agent.num_obs, action_dim=agent.num_actions, hidden_dims=tuple(agent.cfg.actor_hidden_dims),
@@ -78,7 +91,7 @@ def actor_mlp(agent: FastSAC) -> tuple[MLPSpec, dict[str, torch.Tensor]]:
     return spec, {k: v.detach().float().cpu() for k, v in state.items()}
 
 
-def export_seed(agent: FastSAC, env: LocomotionEnv, stem: Path) -> tuple[Path, Path]:
+def export_seed(agent, env: LocomotionEnv, stem: Path) -> tuple[Path, Path]:
     """``stem.pt`` (project seed checkpoint) and ``stem.onnx`` (same interface and metadata as the released seeds)."""
     spec, state = actor_mlp(agent)
     s = env.spec

@@ -16,13 +16,16 @@ class TrainSeed:
     robot: RobotName = "g1_23dof"
     """Robot to train."""
     preset: Literal["cpu", "paper"] = "cpu"
-    """FastSAC hyper-parameters: cpu (sized for a few CPU cores) or paper (the paper's, for a GPU)."""
+    """Learner hyper-parameters: cpu (sized for a few CPU cores) or paper (the paper's, for a GPU)."""
+    algo: Literal["fastsac", "ppo"] = "fastsac"
+    """Learner: FastSAC (off-policy, the released seeds' learner) or PPO (rsl_rl's defaults, cpu-sized networks).
+    Both export the same seed interface."""
     seconds: float | None = 600.0
     """Wall-clock budget [s] of the run, resumes included (None: no time limit)."""
     steps: int | None = None
     """Budget in vectorised env steps, resumes included (None: no step limit)."""
-    envs: int = 128
-    """Parallel envs."""
+    envs: int | None = None
+    """Parallel envs (default: fastsac 128, ppo 256)."""
     backend: Literal["cpu", "warp"] = "cpu"
     """Physics backend (warp: MuJoCo Warp, needs the gpu extra)."""
     device: str | None = None
