@@ -39,7 +39,7 @@ def _assets_missing() -> str | None:
 ASSETS_MISSING = _assets_missing()
 SKIP_REASON = ("needs the robot models and released seeds (set GAITSPAN_ASSETS to a folder holding them, e.g. "
                "../shared, or run `gaitspan assets download`)")
-ASSET_FIXTURES = {"g1_seed_path", "g1_seed", "make_grow_setup", "run_gaitspan"}  # subprocesses need them too
+ASSET_FIXTURES = {"assets", "g1_seed_path", "g1_seed", "make_grow_setup", "run_gaitspan"}  # subprocesses too
 
 
 def pytest_collection_modifyitems(config, items):
@@ -76,6 +76,13 @@ def single_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(previous)
+
+
+@pytest.fixture(scope="session")
+def assets() -> Path:
+    """The assets folder (robot models, released seeds); tests that run `gaitspan.cli.main` on a robot ask for it,
+    so they are skipped, not failed, where there is none."""
+    return assets_root()
 
 
 @pytest.fixture(scope="session")

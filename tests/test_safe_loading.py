@@ -174,7 +174,7 @@ def eval_args(policy: Path, robot: str = "g1_29dof") -> list[str]:
             "--warmup", "1", "--out", "unused"]
 
 
-def test_rejected_files_are_one_error_line(tmp_path, capsys):
+def test_rejected_files_are_one_error_line(assets, tmp_path, capsys):
     grown = torch.load(GROWN, weights_only=True)
     cases = []
     no_config = tmp_path / "no_config.pt"

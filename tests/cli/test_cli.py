@@ -98,7 +98,7 @@ def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch
     policy.write_bytes(b"")
     first = cli.results_dir("eval", None, [("grown", policy)], "metrics.json", overwrite=False)
     assert first.parent == run and first.name.startswith("eval-")
-    first.mkdir()
+    assert first.is_dir()  # created (and checked writable) before any work
     second = cli.results_dir("eval", None, [("grown", policy)], "metrics.json", overwrite=False)
     assert second != first and second.parent == run
     # an asset (a released seed under GAITSPAN_ASSETS) is not written next to: a timestamped folder under out/
@@ -108,6 +108,13 @@ def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch
     seed.write_bytes(b"")
     monkeypatch.setenv("GAITSPAN_ASSETS", str(assets))
     assert cli.results_dir("eval", None, [("s", seed)], "metrics.json", False).parent == Path("out")
+    # a policy git tracks (a zoo entry) is not written next to either: results stay out of the repository
+    tracked = tmp_path / "repo" / "zoo" / "policy.pt"
+    tracked.parent.mkdir(parents=True)
+    tracked.write_bytes(b"")
+    subprocess.run(["git", "init", "-q", str(tmp_path / "repo")], check=True)
+    subprocess.run(["git", "-C", str(tmp_path / "repo"), "add", "zoo/policy.pt"], check=True)
+    assert cli.results_dir("eval", None, [("z", tracked)], "metrics.json", False).parent == Path("out")
     # an explicit --out holding results is kept unless --overwrite
     (first / "metrics.json").write_text("{}")
     with pytest.raises(cli.UsageError, match="--overwrite"):

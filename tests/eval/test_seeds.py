@@ -37,7 +37,7 @@ def test_unknown_robot_is_one_line(capsys, g1_seed_path):
     assert len(err) == 1 and "g2_7dof" in err[0] and "g1_29dof" in err[0]
 
 
-def test_onnx_with_wrong_input_size_is_one_line(tmp_path, capsys):
+def test_onnx_with_wrong_input_size_is_one_line(assets, tmp_path, capsys):
     spec = get_robot("g1_29dof")
     actor = torch.nn.Linear(97, spec.num_dof)  # 97 inputs: not the 100 this robot's observation has
     path = tmp_path / "wrong.onnx"
@@ -62,7 +62,7 @@ def test_missing_asset_is_one_line(tmp_path, monkeypatch, capsys):
     assert len(err) == 1 and "GAITSPAN_ASSETS" in err[0] and "gaitspan assets download" in err[0]
 
 
-def test_corrupt_checkpoint_is_one_line(tmp_path, capsys):
+def test_corrupt_checkpoint_is_one_line(assets, tmp_path, capsys):
     bad = tmp_path / "policy.pt"
     bad.write_bytes(b"\x80\x02 this is not a checkpoint")
     assert main(["eval", "--robot", "g1_29dof", "--policy", str(bad), "--seconds", "1", "--warmup", "0", "--out", str(tmp_path)]) == 2

@@ -367,7 +367,7 @@ def test_mixed_hidden_activations_are_refused(tmp_path):
         SeedPolicy.from_onnx(path)
 
 
-def test_text_file_named_onnx_is_one_clear_error(tmp_path, capsys):
+def test_text_file_named_onnx_is_one_clear_error(assets, tmp_path, capsys):
     bad = tmp_path / "notes.onnx"
     bad.write_text("this is a text file, not a model\n")
     with pytest.raises(OnnxPolicyError, match=r"notes\.onnx: not a readable ONNX model \("):

@@ -149,7 +149,7 @@ def test_single_process_fallbacks(monkeypatch):
     assert torch.equal(p.grad, torch.full((2,), 3.0))
 
 
-def test_torchrun_train_seed_cli_keeps_ranks_in_sync(tmp_path):
+def test_torchrun_train_seed_cli_keeps_ranks_in_sync(assets, tmp_path):
     """The real command under torchrun: 2 CPU ranks (gloo), each its own envs, a few updates, ranks identical."""
     import os
     import subprocess

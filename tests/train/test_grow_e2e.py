@@ -31,3 +31,15 @@ def test_grow_then_eval(tmp_path, g1_seed):
                  "--envs", "1", "--seconds", "3", "--warmup", "1", "--threads", "1", "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())["policies"]["grown"]
     assert set(metrics) == {"0.5", "2"}
+
+
+def test_the_snapshot_speed_probe_reads_a_policy_file(g1_seed_path):
+    """What the progress line prints at each snapshot: the released seed does not run (~0.7 m/s at cmd 2.0)."""
+    import re
+
+    from gaitspan.train.grow import SpeedProbe
+
+    line = SpeedProbe("g1_29dof", 2.0)(g1_seed_path)
+    match = re.fullmatch(r"(\d+\.\d\d) m/s at cmd 2 \((\d+)% falls, 4 envs, 6 s\)", line)
+    assert match, line
+    assert 0.3 < float(match.group(1)) < 1.2 and match.group(2) == "0"

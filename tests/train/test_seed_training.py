@@ -10,7 +10,7 @@ import torch
 from gaitspan.cli import main
 from gaitspan.policies.seed import SeedPolicy
 
-pytestmark = pytest.mark.usefixtures("single_thread")
+pytestmark = pytest.mark.usefixtures("single_thread", "assets")
 
 
 @pytest.mark.parametrize("algo", ["ppo", "fastsac"])

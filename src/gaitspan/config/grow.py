@@ -125,6 +125,8 @@ class Grow:
     """Minutes between checkpoints."""
     snapshot_minutes: float = 5.0
     """Minutes between policy snapshots under OUT/snapshots (for benchmarks/learning_speed.py; 0: none)."""
+    snapshot_probe: bool = True
+    """At each snapshot, print the speed the policy reaches at cmd 2.0 (4 envs, 6 s, ~1 s)."""
     summary: bool = True
     """At the end, evaluate grown vs seed at 0.5 / 1.0 / 1.5 / 2.0 m/s and print the table."""
     out: Path = Path("runs/grow")

@@ -218,12 +218,14 @@ def _train_entry(runner) -> dict:
 
 
 class Snapshots:
-    """Writes OUT/snapshots/step_N.pt every `snapshot_minutes` of training (for benchmarks/learning_speed.py)."""
+    """Writes OUT/snapshots/step_N.pt every `snapshot_minutes` of training (for benchmarks/learning_speed.py), and
+    prints the speed the snapshot reaches at cmd 2.0 (`speed_probe`), so growth shows while it happens."""
 
     def __init__(self, cfg: Grow, actor: GaitSpanActor, seed_path: Path):
         self.out, self.actor, self.seed_path = cfg.out, actor, seed_path
         self.every_s = 60.0 * cfg.snapshot_minutes
         self.last = time.perf_counter()
+        self.probe = SpeedProbe(cfg.robot, min(cfg.max_speed, 2.0)) if cfg.snapshot_probe else None
 
     def __call__(self, runner, force: bool = False) -> None:
         if not ddp.is_main() or (self.every_s <= 0 and not force):
@@ -231,7 +233,34 @@ class Snapshots:
         now = time.perf_counter()
         if not force and now - self.last < self.every_s:
             return
-        self.last = now
         entry = _train_entry(runner)
-        write_snapshot(self.out, policy_payload(runner, self.actor, self.seed_path), global_step=entry["global_step"],
-                       env_steps=entry["env_steps"], wall_clock_s=entry["wall_clock_s"], algo=entry["algo"])
+        path = write_snapshot(self.out, policy_payload(runner, self.actor, self.seed_path),
+                              global_step=entry["global_step"], env_steps=entry["env_steps"],
+                              wall_clock_s=entry["wall_clock_s"], algo=entry["algo"])
+        if self.probe is not None and not force:
+            from tqdm import tqdm
+
+            tqdm.write(f"[grow] {entry['wall_clock_s'] / 3600:.2f} h, {entry['env_steps'] / 1e6:.1f} M env steps: "
+                       f"{self.probe(path)}")
+        self.last = time.perf_counter()  # the probe's seconds do not shorten the next interval
+
+
+class SpeedProbe:
+    """Forward speed and falls of a policy file at one commanded speed: 4 envs, 6 s, no randomisation (~1 s on
+    one core). A glance for the progress line; the learning-speed yardstick is the measurement."""
+
+    def __init__(self, robot: str, speed: float):
+        from gaitspan.config.eval import SweepConfig
+
+        self.cfg = SweepConfig(robot=robot, speeds=(speed,), envs_per_speed=4, seconds=6.0, warmup_s=2.0,
+                               randomization=False, nthread=1)
+        self.env = None
+
+    def __call__(self, path: Path) -> str:
+        from gaitspan.eval.sweep import run_sweep, sweep_env
+        from gaitspan.policies.loading import load_policy
+
+        self.env = self.env or sweep_env(self.cfg)
+        policy = load_policy(path, self.env)
+        (speed, m), = run_sweep(policy, self.cfg, self.env, progress=False)["metrics"].items()
+        return f"{m['mean_forward_velocity']:.2f} m/s at cmd {speed:g} ({m['fall_rate']:.0%} falls, 4 envs, 6 s)"

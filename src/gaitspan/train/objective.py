@@ -85,11 +85,13 @@ class GrowthObjective(TrainingHook):
         self.agent = agent
 
     def _parts(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The actor's parts of this step: the ones the learner acted with, else one more forward pass."""
-        parts = getattr(self.agent, "last_parts", None)  # FastSAC keeps them; PPO does not
-        if parts is not None and parts["a_wave"].shape[0] == obs.shape[0]:
-            return parts
-        return self.actor.forward_parts(self.agent.obs_normalizer(obs), obs)
+        """The actor's parts of this step: the ones the learner acted with (both learners keep them in
+        ``last_parts``), so the actor runs once per env step."""
+        parts = self.agent.last_parts
+        if parts is None or parts["a_wave"].shape[0] != obs.shape[0]:
+            raise RuntimeError("the learner kept no actor parts for this step: GrowthObjective needs a learner "
+                               "whose explore() records the composed actor's parts in last_parts")
+        return parts
 
     @torch.no_grad()
     def sa_contributions(self, parts: dict[str, torch.Tensor], actions: torch.Tensor,
