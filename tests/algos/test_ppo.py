@@ -315,7 +315,7 @@ def test_symmetry_loss_makes_the_policy_mirror_symmetric(tmp_path):
         obs_m = env.mirror_obs(obs)
         mu = agent.distribution(agent.normalize(obs), obs)[0]
         mu_m = agent.distribution(agent.normalize(obs_m), obs_m)[0]
-        return float((mu_m - env.mirror_actions(mu)).square().mean())
+        return float((mu_m - env.mirror_actions(mu)).square().mean().detach())
 
     results = {}
     for coef in (0.0, 10.0):

@@ -288,7 +288,9 @@ class PPO:
 
         With symmetry, every mini-batch is followed by its mirror image: `symmetry_augmentation` trains the
         surrogate and value losses on both halves, `symmetry_loss_coef` adds ||mu(m(s)) - m(mu(s))||^2 (the
-        original half's mirrored mean detached, as in rsl_rl). The KL of the lr schedule is the original half's.
+        original half's mirrored mean detached, as in rsl_rl). The KL of the lr schedule is taken over every row the
+        surrogate trains on: rsl_rl's (the original half only) let the mirrored half drift unchecked, and a G1 growth
+        run with it collapsed after 0.4 h (returns 47 -> 0.4, then non-finite losses; notes, session 6).
         """
         cfg, st = self.cfg, self.storage
         if st.step != st.num_steps:
@@ -307,8 +309,8 @@ class PPO:
             log_prob = gaussian_log_prob(batch["actions"][rows], mu[rows], sigma[rows])
             entropy = (sigma[rows].log() + 0.5 * math.log(2 * math.pi * math.e)).sum(-1)
             values = self.critic(batch["priv_norm"][rows]).squeeze(-1)
-            with torch.no_grad():
-                kl = gaussian_kl(batch["mu"][:n], batch["sigma"][:n], mu[:n], sigma[:n]).mean()
+            with torch.no_grad():  # over every row the losses train on, the mirrored half included
+                kl = gaussian_kl(batch["mu"][rows], batch["sigma"][rows], mu[rows], sigma[rows]).mean()
                 if cfg.schedule == "adaptive":
                     self._adapt_learning_rate(float(kl))
             ratio = torch.exp(log_prob - batch["log_probs"][rows])
