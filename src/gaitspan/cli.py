@@ -89,6 +89,8 @@ class Eval:
     """Top speed [m/s] of the ramp."""
     progress: bool = True
     """Progress bars."""
+    torch_threads: int = 0
+    """Torch intra-op threads (0: torch's default). On a 2-core machine next to other work: 1."""
     out: Annotated[Path | None, tyro.conf.arg(metavar="DIR")] = None
     """Results folder (default: a new eval-DATE-TIME folder next to the first policy, or under out/)."""
     overwrite: bool = False
@@ -117,6 +119,8 @@ class Report:
     """Also keep each figure's PDF next to its PNG."""
     progress: bool = True
     """Progress bars."""
+    torch_threads: int = 0
+    """Torch intra-op threads (0: torch's default). On a 2-core machine next to other work: 1."""
     out: Annotated[Path | None, tyro.conf.arg(metavar="DIR")] = None
     """Results folder (default: a new report-DATE-TIME folder next to the first policy, or under out/)."""
     overwrite: bool = False
@@ -161,6 +165,8 @@ class Play:
     """Frames per second of the video (the sim runs at 50 Hz)."""
     threads: int = 1
     """Physics threads (0: all cores)."""
+    torch_threads: int = 0
+    """Torch intra-op threads (0: torch's default)."""
     seed: int = 0
     """RNG seed of the env."""
     out: Path = Path("run.mp4")
@@ -449,8 +455,12 @@ TRAINING_COMMANDS = (Grow, TrainSeed, Compare)
 
 
 def run_command(cmd) -> int:
-    """cmd.run(); a training command first claims its --out (`gaitspan.run_folder`: refuses to mix runs, a
+    """cmd.run() with its --torch-threads applied; a training command first claims its --out (`gaitspan.run_folder`: refuses to mix runs, a
     --resume without a checkpoint, a second process on the folder); rank 0 claims it for all ranks."""
+    if isinstance(cmd, (Eval, Report, Play)) and cmd.torch_threads:  # training commands set their own
+        import torch
+
+        torch.set_num_threads(cmd.torch_threads)
     if not isinstance(cmd, TRAINING_COMMANDS) or int(os.environ.get("RANK", "0")) != 0:
         return int(cmd.run() or 0)
     from gaitspan.run_folder import claimed_run_folder

@@ -37,6 +37,7 @@ CASES = [
     ("grow-existing-run", ["grow", *QUICK, "--out", "{run}"], "--overwrite"),
     ("train-seed-existing-run", ["train-seed", *QUICK, "--out", "{run}"], "--resume"),
     ("compare-existing-run", ["compare", "--steps", "1", "--out", "{run}"], "already holds a run"),
+    ("grow-robot-without-seed", ["grow", "--robot", "k1_22dof", *QUICK, "--out", "{tmp}/k1"], "train-seed"),
     ("grow-resume-empty", ["grow", "--resume", *QUICK, "--out", "{tmp}/typo"], "no checkpoint"),
 ]
 

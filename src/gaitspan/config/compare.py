@@ -142,6 +142,8 @@ class Compare:
     """amp: envs of the seed rollouts."""
     keep_pdf: bool = False
     """Also keep each figure's PDF next to its PNG."""
+    progress: bool = True
+    """Progress bars."""
     resume: bool = False
     """Continue the comparison in --out: finished methods are skipped, interrupted ones resume, a larger budget
     trains on."""

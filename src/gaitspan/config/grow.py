@@ -125,6 +125,8 @@ class Grow:
     """Minutes between checkpoints."""
     snapshot_minutes: float = 5.0
     """Minutes between policy snapshots under OUT/snapshots (for benchmarks/learning_speed.py; 0: none)."""
+    progress: bool = True
+    """Progress bar."""
     snapshot_probe: bool = True
     """At each snapshot, print the speed the policy reaches at cmd 2.0 (4 envs, 6 s, ~1 s)."""
     summary: bool = True

@@ -66,13 +66,14 @@ def grow_config(cfg: Compare, method: str, out: Path) -> Grow:
                 steps=cfg.steps,
                 envs=cfg.envs, threads=cfg.threads, torch_threads=cfg.torch_threads,
                 actor_warmup_updates=cfg.actor_warmup_updates, anchor=anchor, summary=False, resume=True, out=out,
+                progress=cfg.progress,
                 **flags)
 
 
 def seed_policy_path(robot: str) -> Path:
-    from gaitspan.assets import find_asset
+    from gaitspan.train.grow import released_seed
 
-    return find_asset(f"seeds/holosoma/fastsac_{robot}.onnx")
+    return released_seed(robot)
 
 
 def train_method(cfg: Compare, method: str) -> dict:

@@ -16,6 +16,7 @@ import torch
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import HSlipConfig, TaskRewardConfig
+from gaitspan.errors import GaitSpanError
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
 from gaitspan.policies.gaitwave import MemoryConfig
@@ -102,7 +103,7 @@ def run_grow(cfg: Grow) -> int:
     hook = GrowthObjective(actor, cfg.anchor, env.env)  # the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
     actor.auxiliary_loss = hook.coefficient_anchor  # an actor loss: it acts on the memory's parameters
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
-                        checkpoint_every_minutes=cfg.checkpoint_minutes)
+                        checkpoint_every_minutes=cfg.checkpoint_minutes, progress_bar=cfg.progress)
     snapshots = Snapshots(cfg, actor, seed_path)
     if runner_cls is Runner:
         runner = Runner(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook, on_step_end=[snapshots])
@@ -127,14 +128,26 @@ def run_grow(cfg: Grow) -> int:
     return 0
 
 
-def _released_seed(robot: str) -> Path:
-    from gaitspan.assets import find_asset
+class NoSeedError(GaitSpanError, ValueError):
+    """A robot with no released walking seed and no --seed-policy."""
 
-    return find_asset(f"seeds/holosoma/fastsac_{robot}.onnx")
+
+def released_seed(robot: str) -> Path:
+    """The robot's released Holosoma seed (found or fetched as an asset); NoSeedError naming what to do instead
+    for a robot that has none."""
+    from gaitspan.assets import find_asset, manifest
+
+    rel = f"seeds/holosoma/fastsac_{robot}.onnx"
+    if rel not in manifest():
+        zoo = sorted(Path("zoo").glob(f"{robot}_seed*/seed.onnx")) if Path("zoo").is_dir() else []
+        hint = f" (the zoo has {', '.join(map(str, zoo))})" if zoo else ""
+        raise NoSeedError(f"{robot} has no released walking seed: pass --seed-policy SEED.onnx|seed.pt{hint}, or "
+                          f"train one with `gaitspan train-seed --robot {robot} --out runs/seed_{robot}`")
+    return find_asset(rel)
 
 
 def seed_file(path: Path | None, env: LocomotionEnv) -> Path:
-    return Path(path) if path is not None else _released_seed(env.spec.name)
+    return Path(path) if path is not None else released_seed(env.spec.name)
 
 
 def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy:

@@ -34,7 +34,7 @@ def train_seed(cfg: TrainSeed) -> int:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
-                        checkpoint_every_minutes=cfg.checkpoint_minutes)
+                        checkpoint_every_minutes=cfg.checkpoint_minutes, progress_bar=cfg.progress)
     if cfg.algo == "ppo":
         from gaitspan.algos.ppo import ppo_preset
         from gaitspan.train.onpolicy_runner import OnPolicyRunner

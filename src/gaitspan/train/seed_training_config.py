@@ -40,6 +40,8 @@ class TrainSeed:
     """Domain randomisation (masses, friction, gains, delays, pushes)."""
     terrain: Literal["flat", "rough"] = "flat"
     """Training ground."""
+    progress: bool = True
+    """Progress bar."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint."""
     overwrite: bool = False
