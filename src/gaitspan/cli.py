@@ -193,7 +193,12 @@ class Play:
 
 @dataclass
 class Export:
-    """Export a policy (released/project seed or grown GaitSpan policy) to one ONNX graph with metadata."""
+    """Export a policy (released/project seed or grown GaitSpan policy) to one ONNX graph with metadata.
+
+    The metadata holds the whole deployment recipe (obs_terms, gait_clock, wave_phase, action_map, pd_control,
+    physics_dt_s, train_command_ranges, mujoco_scene; key list in gaitspan/policies/export.py), enough for
+    examples/run_onnx_mujoco.py to run the file with numpy, onnxruntime and mujoco alone.
+    """
 
     policy: Path
     """An ONNX seed, a project seed .pt or a grown policy .pt."""

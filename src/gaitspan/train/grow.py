@@ -212,7 +212,12 @@ def policy_payload(runner, actor: GaitSpanActor, seed_file: Path) -> dict:
     payload = gaitspan_payload(actor, obs_norm, (agent.action_low, agent.action_high),
                                seed_file=seed_file if seed_file.suffix == ".onnx" else None)
     payload["robot"] = runner.env.spec.name
-    payload["env"] = {"wave_scales": list(runner.env.cfg.wave_scales)}
+    env_cfg = runner.env.cfg
+    # What a deployer needs to know of the training env (gaitspan export writes it into the ONNX metadata).
+    payload["env"] = {"wave_scales": list(env_cfg.wave_scales), "commands": dataclasses.asdict(env_cfg.commands),
+                      "control_dt": env_cfg.control_dt, "substeps": env_cfg.substeps,
+                      "gait_period": env_cfg.gait_period, "gait_period_range": env_cfg.gait_period_range,
+                      "min_base_height_frac": env_cfg.min_base_height_frac, "max_tilt_cos": env_cfg.max_tilt_cos}
     return payload
 
 
