@@ -10,30 +10,14 @@ import argparse
 from pathlib import Path
 
 import torch
-
-from gaitspan.algos.ppo import PPO
-from gaitspan.config.grow import Grow
-from gaitspan.envs.locomotion import LocomotionEnv
-from gaitspan.policies.gaitspan_actor import GaitSpanActor
-from gaitspan.train.checkpoint import load_checkpoint
-from gaitspan.train.grow import SeedWaveEnv, actor_config, grow_env_config, learner, load_seed
+from grow_checkpoint import load_grow_run
 
 parser = argparse.ArgumentParser()
 parser.add_argument("run", type=Path)
 parser.add_argument("--envs", type=int, default=64)
 parser.add_argument("--steps", type=int, default=100)
 args = parser.parse_args()
-torch.set_num_threads(1)
-cfg = Grow(envs=args.envs, threads=1).resolved()
-ppo_cfg, _ = learner(cfg)
-actor_cfg = actor_config(cfg, ppo_cfg.actor_hidden_dims)
-env = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
-env.set_training_progress(1.0)
-actor = GaitSpanActor(load_seed(None, env), env.layout, env.num_obs, env.num_actions, actor_cfg)
-env = SeedWaveEnv(env, actor)
-agent = PPO(env.num_obs, env.num_privileged_obs, env.num_actions, args.envs, ppo_cfg, "cpu", *env.action_bounds,
-            actor=actor)
-agent.load_state_dict(load_checkpoint(args.run / "last.pt")["agent"])
+cfg, env, actor, agent = load_grow_run(args.run, args.envs)
 obs, priv = env.reset()
 rows = {"speed": [], "mean": [], "wave": [], "sigma": [], "seed_wave": []}
 with torch.no_grad():

@@ -1,10 +1,10 @@
 """The throughput benchmark's raw side repeats exactly the env's physics calls (same state, same parameters)."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import torch
+from scripts import load_script
 
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
 
@@ -12,10 +12,7 @@ BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "env_throughput.py"
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("env_throughput", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BENCH, "env_throughput")
 
 
 def test_raw_replay_reproduces_the_env_physics_bit_for_bit():

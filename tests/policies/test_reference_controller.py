@@ -5,11 +5,11 @@ speeds the project's own deterministic evaluation measures."""
 from __future__ import annotations
 
 import ast
-import importlib.util
 from pathlib import Path
 
 import onnx
 import pytest
+from scripts import load_script
 import torch
 
 from gaitspan.cli import main
@@ -26,10 +26,7 @@ SECONDS, WARMUP_S = 10.0, 5.0
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("run_onnx_mujoco", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT, "run_onnx_mujoco")
 
 
 def test_reference_controller_imports_only_numpy_onnxruntime_mujoco():

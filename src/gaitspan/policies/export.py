@@ -34,6 +34,7 @@ import torch
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.envs.gait import PHASE_OFFSET, STANDING_THRESHOLD
 from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsLayout
+from gaitspan.policies.gaitspan_actor import GaitSpanPolicy
 from gaitspan.policies.loading import PolicyLoadError, _read_checkpoint
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.robots import RobotSpec, get_robot
@@ -103,9 +104,8 @@ def training_env(path: Path, policy: torch.nn.Module) -> tuple[dict[str, Any], s
 
 
 def _observation_layout(policy: torch.nn.Module) -> ObsLayout:
-    actor = getattr(policy, "actor", None)
-    if hasattr(actor, "obs_layout"):  # GaitSpanPolicy: seed terms, then wave_phase
-        return actor.obs_layout()
+    if isinstance(policy, GaitSpanPolicy):  # seed terms, then wave_phase
+        return policy.actor.obs_layout()
     return policy.layout
 
 
@@ -115,7 +115,7 @@ def deployment_metadata(policy: torch.nn.Module, spec: RobotSpec, env: dict[str,
     layout = _observation_layout(policy)
     if layout.dim != policy.obs_dim:
         raise ValueError(f"observation layout width {layout.dim} != policy input {policy.obs_dim}")
-    scales = [float(s) for s in getattr(policy, "wave_scales", ())]
+    scales = [float(s) for s in policy.wave_scales]
     control_dt, substeps = float(env["control_dt"]), int(env["substeps"])
     period = float(env["gait_period"])
     terms = []
@@ -145,8 +145,8 @@ def deployment_metadata(policy: torch.nn.Module, spec: RobotSpec, env: dict[str,
         "phase": "wrap(2 * pi * scale * cycles + offsets), cycles and offsets of gait_clock",
         "standing": "pi for both feet while gait_clock is standing",
     }
-    low = getattr(policy, "action_low", None)
-    high = getattr(policy, "action_high", None)
+    # grown and baseline policies clip into a box in the graph; a seed's bounds are its own output affine
+    low, high = getattr(policy, "action_low", None), getattr(policy, "action_high", None)
     action_map = {
         "target": "default_pose + action_scale * clip(action, -clip, clip)",
         "clip": ACTION_CLIP,
