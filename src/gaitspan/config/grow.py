@@ -22,7 +22,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                   residual_range=None, residual_range_run=None, residual_log_std_init=None,
                   tracking_sigma_speed_ref=0.0, feet_phase="always", ppo_symmetry="off"),
     "cpu": dict(algo="ppo", envs=256, actor_lr=1e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=300,
-                residual_range=0.1, residual_range_run=1.5, residual_log_std_init=-4.0,
+                residual_range=0.5, residual_range_run=1.5, residual_log_std_init=-4.0,
                 tracking_sigma_speed_ref=1.0, feet_phase="walking", ppo_symmetry="off"),
 }
 
@@ -103,8 +103,9 @@ class Grow:
     actor_warmup_updates: int | None = None
     """FastSAC critic-only updates before the actor moves (paper: 0, cpu: 300)."""
     residual_range: float | None = None
-    """|a_res| bound while walking, raw action units, None = the action box; small, so growth at speed does not
-    speed up the walk (measured: 0.5 walked 0.69 m/s at cmd 0.5, 0.1 walks 0.48) (paper: None, cpu: 0.1)."""
+    """|a_res| bound while walking, raw action units, None = the action box. PPO's noise scales with it, so a
+    tight bound lets walking rows use up the KL budget: 0.1 ran at 2 m/s without flight in 2.5 h, 0.5 flew
+    at 1.84 h (benchmarks/learning_speed.py) (paper: None, cpu: 0.5)."""
     residual_range_run: float | None = None
     """|a_res| bound at running speed, reached through g_dyn (paper: None, cpu: 1.5)."""
     residual_log_std_init: float | None = None

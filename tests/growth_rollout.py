@@ -1,0 +1,79 @@
+"""A fixed short growth rollout (seed 0, G1-29, released seed, randomisation on): every named reward term, the
+total reward the learner sees and the actions, step by step. `tests/train/test_behaviour_unchanged.py` compares
+it with `tests/data/growth_rollout_g1_29dof.npz`, recorded before the reward-manager redesign.
+
+Re-record only for an intended change of the objective: `python tests/growth_rollout.py` (then say why in the
+commit message).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+GOLDEN = Path(__file__).parent / "data" / "growth_rollout_g1_29dof.npz"
+STEPS, ENVS = 50, 16
+
+
+def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray]:
+    """name -> (steps, envs) float64 of each named term, 'total', and 'actions' (steps, envs, A)."""
+    from gaitspan.config.grow import Grow
+    from gaitspan.envs.locomotion import LocomotionEnv
+    from gaitspan.policies.gaitspan_actor import GaitSpanActor
+    from gaitspan.train.grow import SeedWaveEnv, actor_config, grow_env_config, learner, load_seed
+    from gaitspan.train.objective import GrowthObjective
+    from gaitspan.train.runner import RunConfig
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as out:
+        cfg = Grow(robot="g1_29dof", seed=0, envs=envs, threads=1, torch_threads=1, steps=steps, progress=False,
+                   snapshot_minutes=0.0, summary=False, out=Path(out)).resolved()
+        # As run_grow builds a run (before the redesign).
+        agent_cfg, runner_cls = learner(cfg)
+        actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
+        loco = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
+        actor = GaitSpanActor(load_seed(None, loco), loco.layout, loco.num_obs, loco.num_actions, actor_cfg)
+        env = SeedWaveEnv(loco, actor)
+        hook = GrowthObjective(actor, cfg.anchor, loco)
+        actor.auxiliary_loss = hook.coefficient_anchor
+        runner = runner_cls(env, agent_cfg, RunConfig(steps=steps, seed=cfg.seed, progress_bar=False), cfg.out,
+                            actor=actor, hook=hook)
+        agent = runner.agent
+        captured: dict[str, torch.Tensor] = {}
+        sa_contributions = hook.sa_contributions
+
+        def capture(parts, actions, info):
+            sa = sa_contributions(parts, actions, info)
+            captured.update(info["reward_terms"])
+            captured.update(sa)
+            return sa
+
+        hook.sa_contributions = capture
+        rows: dict[str, list] = {}
+        loco.set_training_progress(0.0)
+        obs, priv = env.reset()
+        hook.on_reset()
+        agent.observe(obs, priv)
+        for _ in range(steps):
+            actions = agent.explore(obs, priv)
+            next_obs, next_priv, reward, done, info = env.step(actions)
+            captured.clear()
+            total, _ = hook.on_step(obs, actions, next_obs, reward, done, info)
+            for name, value in {**captured, "total": total, "actions": actions}.items():
+                rows.setdefault(name, []).append(value.double().numpy().copy())
+            agent.observe(next_obs, next_priv)
+            obs, priv = next_obs, next_priv
+    return {name: np.stack(values) for name, values in rows.items()}
+
+
+if __name__ == "__main__":
+    import os
+
+    os.environ.setdefault("GAITSPAN_ASSETS", str(Path(__file__).resolve().parents[2] / "shared"))
+    data = growth_rollout()
+    GOLDEN.parent.mkdir(exist_ok=True)
+    np.savez_compressed(GOLDEN, **data)
+    print(f"{GOLDEN}: {len(data)} arrays, terms: {', '.join(sorted(data))}")
