@@ -376,7 +376,7 @@ def _policy_paths(value) -> list[Path]:
 
 def check_options(cmd) -> None:
     """Raise UsageError for the first value no run can use: counts <= 0, non-positive durations, a rollout no
-    longer than its warm-up, a missing input file."""
+    longer than its warm-up, a missing input file (BackendUnavailableError: a backend not installed here)."""
     opts = options(cmd)
     for flag, value in opts.items():
         key = flag.rsplit(".", 1)[-1].removeprefix("--")
@@ -394,6 +394,10 @@ def check_options(cmd) -> None:
                     raise UsageError(f"{flag}: file not found: {path}")
         if key in INPUT_DIRS and not Path(value).is_dir():
             raise UsageError(f"{flag}: folder not found: {value}")
+        if key == "backend":
+            from gaitspan.sim.backends import require_backend
+
+            require_backend(value)  # --backend warp without MuJoCo Warp: one line, before any env is built
         if key in ("envs", "num-envs") and isinstance(value, int) and value > MAX_ENVS:
             raise UsageError(f"{flag} {value} is more than {MAX_ENVS} envs in one batch; pass fewer")
         if isinstance(value, float) and not math.isfinite(value):

@@ -1,0 +1,29 @@
+"""Whether a physics backend can run here, asked before any env is built: light (finds modules, imports none).
+
+`gaitspan.cli.check_options` asks it for every command with a ``--backend`` (grow, train-seed, compare, eval),
+so ``--backend warp`` without MuJoCo Warp ends with one line instead of an ImportError deep in the env.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+from gaitspan.errors import GaitSpanError
+
+# The modules the warp backend imports (gaitspan.sim.warp), as the gpu extra installs them.
+WARP_MODULES = {"mujoco_warp": "mujoco-warp", "warp": "warp-lang"}
+
+
+class BackendUnavailableError(GaitSpanError, ValueError):
+    """A physics backend whose packages are not installed."""
+
+
+def require_backend(backend: str) -> None:
+    """Raise BackendUnavailableError (one line) if ``backend`` cannot be imported here."""
+    if backend != "warp":
+        return
+    missing = [package for module, package in WARP_MODULES.items() if importlib.util.find_spec(module) is None]
+    if missing:
+        raise BackendUnavailableError(
+            f"--backend warp needs MuJoCo Warp, but {' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} "
+            "not installed: pip install -e '.[gpu]' (on a machine with a GPU), or pass --backend cpu")
