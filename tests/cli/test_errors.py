@@ -39,6 +39,13 @@ CASES = [
     ("compare-existing-run", ["compare", "--steps", "1", "--out", "{run}"], "already holds a run"),
     ("grow-robot-without-seed", ["grow", "--robot", "k1_22dof", *QUICK, "--out", "{tmp}/k1"], "train-seed"),
     ("grow-resume-empty", ["grow", "--resume", *QUICK, "--out", "{tmp}/typo"], "no checkpoint"),
+    ("compare-robot-without-seed", ["compare", "--robot", "k1_22dof", "--steps", "1", "--out", "{tmp}/k1"],
+     "--seed-policy"),
+    ("compare-missing-seed", ["compare", "--seed-policy", "{tmp}/nope.onnx", "--steps", "1", "--out", "{tmp}/c"],
+     "nope.onnx"),
+    ("compare-seed-of-another-robot", ["compare", "--robot", "t1_29dof", "--seed-policy", "{seed}", "--steps", "1",
+                                       "--out", "{tmp}/c"], "does not fit --robot t1_29dof"),
+    ("compare-repeats-0", ["compare", "--repeats", "0", "--steps", "1", "--out", "{tmp}/c"], "--repeats"),
 ]
 
 

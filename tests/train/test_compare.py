@@ -4,8 +4,10 @@ skips finished methods; the baselines' actors and policies behave as documented.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -14,6 +16,7 @@ import torch
 from gaitspan.algos.fastsac import FastSAC, FastSACConfig
 from gaitspan.algos.replay import TransitionBatch
 from gaitspan.config.compare import GROUPS, METHOD_NAMES
+from gaitspan.config.grow import PRESETS
 from gaitspan.policies.baselines import (
     BaselinePolicy,
     FinetuneActor,
@@ -27,6 +30,7 @@ from gaitspan.policies.baselines import (
     load_baseline_policy,
     multi_experts_payload,
 )
+from gaitspan.safe_io import load_plain
 from gaitspan.train.baselines import EnergyPenalty, budget_reached, budget_spent, mark_budget
 
 LOW, HIGH = torch.full((29,), -4.0), torch.full((29,), 4.0)
@@ -191,7 +195,8 @@ def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, 
     for k in range(3):  # one expert per band, each a third of the budget (8 steps: one 24-step rollout)
         assert torch.load(out / "multi_experts" / f"expert_{k}" / "last.pt", weights_only=True)["global_step"] == 24
     finetuned = torch.load(out / "finetune" / "policy.pt", weights_only=True)
-    assert finetuned["train"]["algo"] == "ppo" and finetuned["arch_config"]["noise_bound"]["walk"] == 0.1
+    walk_bound = PRESETS["cpu"]["residual_range"]  # finetune's noise scales with GaitSpan's walking bound
+    assert finetuned["train"]["algo"] == "ppo" and finetuned["arch_config"]["noise_bound"]["walk"] == walk_bound
     first_layer = finetuned["actor_state_dict"]["net.layers.0.weight"]
     assert not torch.allclose(first_layer, TrainableMLP.from_frozen(g1_seed.actor).layers[0].weight)  # trained
     reference = torch.load(out / "amp" / "amp_reference.pt", weights_only=True)["pairs"]
@@ -225,7 +230,9 @@ def test_every_compare_option_has_its_own_help(help_entries):
                           timeout=60)
     assert done.returncode == 0, done.stderr
     entries = help_entries(done.stdout)
-    assert {"--methods", "--budget-seconds", "--steps", "--eval-envs", "--speeds", "--out"} <= set(entries)
+    assert {"--methods", "--budget-seconds", "--steps", "--eval-envs", "--speeds", "--out", "--seed-policy",
+            "--terrain", "--backend", "--device", "--repeats"} <= set(entries)
+    assert "released Holosoma seed" in entries["--seed-policy"] and "_rK" in entries["--repeats"]
     for flag, text in entries.items():
         assert not text.startswith(("(default", "(required")), (flag, text)
 
@@ -273,3 +280,212 @@ def test_a_method_another_process_trains_is_skipped_not_mixed(tmp_path):
         sleeper.wait()
     assert run == {"policy": None, "status": "skipped (another process is training it)"}
     assert sorted(p.name for p in (tmp_path / "vanilla").iterdir()) == [LOCK_NAME]
+
+
+# ----------------------------------------------------------------- --seed-policy, --terrain, --backend, --repeats
+REPO = Path(__file__).resolve().parents[2]
+G1_23_SEED = REPO / "zoo" / "g1_23dof_seed_cpu" / "seed.onnx"  # a project seed of a robot with no released one
+
+
+def _fake_trainers(monkeypatch) -> dict:
+    """Every trainer compare calls records the config it gets ({run folder name: (trainer, Grow)}) and writes
+    a policy.pt as a run that reached its budget would (its train entry names the run's RNG seed)."""
+    import gaitspan.train.amp as amp
+    import gaitspan.train.compare as compare
+    from gaitspan.config.grow import Grow
+
+    received: dict = {}
+
+    def finish(grow, trainer: str) -> int:
+        received[grow.out.name] = (trainer, grow)
+        grow.out.mkdir(parents=True, exist_ok=True)
+        torch.save({"train": {"global_step": grow.steps, "env_steps": 2 * grow.steps, "wall_clock_s": 0.0,
+                              "algo": "ppo", "seed": grow.seed}}, grow.out / "policy.pt")
+        return 0
+
+    monkeypatch.setattr(Grow, "run", lambda self: finish(self, "grow"))
+    for name in ("train_scratch", "train_scratch_residual", "train_finetune"):
+        monkeypatch.setattr(compare, name, lambda grow, name=name: finish(grow, name))
+    monkeypatch.setattr(compare, "train_multi_experts", lambda grow, bands, weight: finish(grow, "train_multi_experts"))
+    monkeypatch.setattr(amp, "train_amp", lambda grow, cfg: finish(grow, "train_amp"))
+    return received
+
+
+def test_compare_options_reach_every_run_of_every_repeat(tmp_path, monkeypatch):
+    """--seed-policy, --terrain, --backend, --device reach the config of every method (the ablations' Grow, the
+    baselines' resolved one); repeat k trains in DIR/<method>_r<k>/ with seed --seed + k, under its own lock and
+    budget mark; the seed itself is evaluated once, from --seed-policy."""
+    from gaitspan.config.compare import Compare
+    from gaitspan.run_folder import LOCK_NAME
+    from gaitspan.train.compare import run_name, schedule, train_method
+
+    received = _fake_trainers(monkeypatch)
+    seed = tmp_path / "my_seed.onnx"
+    seed.write_bytes(b"")  # only a path here: no trainer is real
+    out = tmp_path / "compare"
+    cfg = Compare(methods=METHOD_NAMES, seed_policy=seed, steps=24, terrain="mixed", backend="warp", device="cuda:1",
+                  seed=5, repeats=2, out=out)
+    plan = schedule(cfg)
+    assert plan[:len(METHOD_NAMES)] == [(m, 0) for m in METHOD_NAMES]  # every method's repeat 0 first
+    assert plan[len(METHOD_NAMES):] == [(m, 1) for m in METHOD_NAMES if m != "seed"]
+
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:  # another process trains vanilla's repeat 1
+        (out / "vanilla_r1").mkdir(parents=True)
+        (out / "vanilla_r1" / LOCK_NAME).write_text(f"{sleeper.pid}\n")
+        first = {(m, k): train_method(cfg, m, k) for m, k in plan}
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert first[("seed", 0)] == {"policy": seed, "status": "frozen seed (evaluated only)"}
+    assert first[("vanilla", 1)]["status"] == "skipped (another process is training it)"
+    assert first[("vanilla", 0)]["status"].startswith("trained")
+    assert first[("slip3", 1)] == {"policy": out / "gaitspan_r1" / "policy.pt",
+                                   "status": "gaitspan_r1's run (the same flags)"}
+    folders = {run_name(cfg, m, k) for m, k in plan if m != "seed"} - {"vanilla_r1"}
+    assert set(received) == folders and "slip3" not in folders and "gaitspan_r1" in folders
+    for name, (trainer, grow) in received.items():
+        repeat = 1 if name.endswith("_r1") else 0
+        assert grow.out == out / name, name
+        assert (grow.seed_policy, grow.terrain, grow.backend, grow.device, grow.seed, grow.steps) == (
+            seed, "mixed", "warp", "cuda:1", 5 + repeat, 24), name
+    assert received["finetune"][0] == "train_finetune" and received["amp_r1"][0] == "train_amp"
+    assert received["multi_experts_r1"][0] == "train_multi_experts" and received["scratch"][1].algo == "ppo"
+    assert received["vanilla"][0] == "grow" and received["vanilla"][1].variant == "vanilla"
+
+    received.clear()  # a second call: each finished run is skipped on its own, the one that was busy trains now
+    second = {(m, k): train_method(cfg, m, k)["status"] for m, k in plan}
+    assert set(received) == {"vanilla_r1"} and second[("vanilla", 1)].startswith("trained")
+    skipped = [mk for mk, status in second.items() if status == "skipped (budget spent)"]
+    assert sorted(skipped) == sorted(mk for mk in plan if mk[0] not in ("seed", "slip3") and mk != ("vanilla", 1))
+
+
+def _fake_eval(monkeypatch) -> None:
+    """compare's eval without rollouts: tracking error 0.1 (seed + 1) x speed for a trained run's policy, 0.05 x
+    speed for the seed (an .onnx)."""
+    import gaitspan.eval.compare as results
+
+    def evaluate(cfg, policy, cache_dir, progress=True):
+        policy = Path(policy)
+        scale = 0.05 if policy.suffix == ".onnx" else 0.1 * (load_plain(policy)["train"]["seed"] + 1)
+        return {float(s): {"tracking_error": scale * s, "mean_flight_time": 0.1, "fall_rate": 0.0, "mean_power": 10.0,
+                           "dt": 0.02, "ood": s > 2.2} for s in cfg.speeds}, False
+
+    monkeypatch.setattr(results, "evaluate_method", evaluate)
+
+
+def test_repeats_summarise_mean_min_max_and_one_repeat_keeps_its_format(tmp_path, monkeypatch, capsys,
+                                                                         g1_seed_path):
+    import json
+
+    from matplotlib.axes import Axes
+
+    from gaitspan.cli import main
+
+    _fake_trainers(monkeypatch)
+    _fake_eval(monkeypatch)
+    bands = []
+    fill_between = Axes.fill_between
+
+    def record_band(self, x, y1, y2, **kwargs):
+        bands.append((list(x), list(y1), list(y2)))
+        return fill_between(self, x, y1, y2, **kwargs)
+
+    monkeypatch.setattr(Axes, "fill_between", record_band)
+    args = ["compare", "--methods", "seed", "scratch", "gaitspan", "--seed-policy", str(g1_seed_path), "--steps",
+            "24", "--speeds", "0.5", "2.5", "--no-progress"]
+
+    one = tmp_path / "one"  # one repeat: summary.csv, folders, compare.json as before repeats existed
+    assert main([*args, "--out", str(one)]) == 0
+    with open(one / "summary.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["method", "speed", "tracking_error", "mean_flight_time", "fall_rate", "mean_power"]
+    assert rows[1:] == [["seed", "0.5", "0.025", "0.1", "0", "10"], ["seed", "2.5", "0.125", "0.1", "0", "10"],
+                        ["scratch", "0.5", "0.05", "0.1", "0", "10"], ["scratch", "2.5", "0.25", "0.1", "0", "10"],
+                        ["gaitspan", "0.5", "0.05", "0.1", "0", "10"], ["gaitspan", "2.5", "0.25", "0.1", "0", "10"]]
+    assert not (one / "summary_repeats.csv").exists() and not list(one.glob("*_r1"))
+    record = json.loads((one / "compare.json").read_text())
+    assert all(sorted(r) == ["policy", "status", "train"] for r in record["methods"].values())
+    assert record["config"]["repeats"] == 1 and record["config"]["seed_policy"] == str(g1_seed_path)
+    assert "N = 1" in (one / "report.html").read_text() and bands == []  # no band: nothing to spread
+    capsys.readouterr()
+
+    three = tmp_path / "three"
+    assert main([*args, "--repeats", "3", "--out", str(three)]) == 0
+    printed = capsys.readouterr().out
+    assert "=== [7/7] gaitspan repeat 2 (seed 2) ===" in printed and printed.count("frozen seed") == 1
+    for method in ("scratch", "gaitspan"):  # three runs, three seeds
+        seeds = [load_plain(three / name / "policy.pt")["train"]["seed"]
+                 for name in (method, f"{method}_r1", f"{method}_r2")]
+        assert seeds == [0, 1, 2]
+    with open(three / "summary.csv") as f:
+        summary = list(csv.DictReader(f))
+    stats = [f"{k}_{s}" for k in ("tracking_error", "mean_flight_time", "fall_rate", "mean_power")
+             for s in ("mean", "min", "max")]
+    assert list(summary[0]) == ["method", "speed", "repeats", *stats]
+    scratch = {r["speed"]: r for r in summary if r["method"] == "scratch"}
+    # seeds 0, 1, 2: 0.1, 0.2, 0.3 x speed
+    assert scratch["2.5"]["repeats"] == "3"
+    assert [float(scratch["2.5"][f"tracking_error_{s}"]) for s in ("mean", "min", "max")] == pytest.approx(
+        [0.5, 0.25, 0.75])
+    assert float(scratch["0.5"]["mean_power_min"]) == float(scratch["0.5"]["mean_power_max"]) == 10.0
+    seed_row = next(r for r in summary if r["method"] == "seed" and r["speed"] == "0.5")
+    assert seed_row["repeats"] == "1" and seed_row["tracking_error_min"] == seed_row["tracking_error_max"] == "0.025"
+    with open(three / "summary_repeats.csv") as f:
+        per_repeat = list(csv.DictReader(f))
+    assert sorted((r["repeat"], r["seed"]) for r in per_repeat if r["method"] == "gaitspan" and r["speed"] == "0.5") \
+        == [("0", "0"), ("1", "1"), ("2", "2")]
+    assert [r["seed"] for r in per_repeat if r["method"] == "seed"] == ["", ""]
+    page = (three / "report.html").read_text()
+    assert "N = 3" in page and "mean of 3 repeats" in page
+    record = json.loads((three / "compare.json").read_text())
+    assert [r["seed"] for r in record["methods"]["scratch"]["repeats"]] == [0, 1, 2]
+    # the figures shade scratch's min-max band of tracking error (flight time: one band per method too)
+    assert ([0.5, 2.5], pytest.approx([0.05, 0.25]), pytest.approx([0.15, 0.75])) in bands
+
+    # the one-repeat comparison grows into three with --resume: its runs are repeat 0, only the new ones train
+    assert main([*args, "--repeats", "3", "--resume", "--out", str(one)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("skipped (budget spent)") == 2 and printed.count(": trained") == 4
+    assert (one / "gaitspan_r2" / "policy.pt").is_file()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mujoco_warp") is not None, reason="MuJoCo Warp is installed here")
+@pytest.mark.parametrize("command", ["compare", "grow"])
+def test_backend_warp_without_mujoco_warp_is_one_line(tmp_path, capsys, command):
+    from gaitspan.cli import main
+
+    assert main([command, "--backend", "warp", "--steps", "1", "--out", str(tmp_path / "run")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: --backend warp needs MuJoCo Warp"), lines
+    assert "mujoco-warp" in lines[0] and not (tmp_path / "run").exists()  # refused before the folder is claimed
+
+
+def test_a_robot_without_released_seed_compares_from_seed_policy(tmp_path, capsys):
+    """g1_23dof has no released seed: compare refuses in one line naming --seed-policy, and runs from a project
+    seed, on mixed terrain, two repeats (the only test here that trains: 24 steps per run)."""
+    import json
+
+    from gaitspan.cli import main
+
+    assert G1_23_SEED.is_file()
+    out = tmp_path / "compare"
+    base = ["compare", "--robot", "g1_23dof", "--methods", "seed", "gaitspan", "--steps", "24", "--envs", "2",
+            "--threads", "1", "--torch-threads", "1", "--speeds", "0.5", "--eval-envs", "1", "--eval-seconds", "0.2",
+            "--eval-warmup", "0.1", "--no-progress", "--out", str(out)]
+    assert main(base) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "g1_23dof has no released walking seed" in err[0] and "--seed-policy" in err[0]
+    assert not list(out.glob("*/policy.pt"))  # refused before anything trained
+
+    assert main([*base, "--seed-policy", str(G1_23_SEED), "--terrain", "mixed", "--repeats", "2", "--seed", "3"]) == 0
+    for name, seed in (("gaitspan", 3), ("gaitspan_r1", 4)):
+        config = json.loads((out / name / "config.json").read_text())
+        assert config["grow"]["seed"] == seed and config["env"]["seed"] == seed, name
+        assert config["grow"]["seed_policy"] == str(G1_23_SEED) and config["env"]["terrain"] == "mixed"
+        assert config["env"]["robot"] == "g1_23dof"
+        assert torch.load(out / name / "last.pt", weights_only=True)["global_step"] == 24
+    with open(out / "summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["method"], r["repeats"]) for r in rows] == [("seed", "1"), ("gaitspan", "2")]
+    assert json.loads((out / "compare.json").read_text())["methods"]["seed"]["repeats"][0]["policy"] == str(G1_23_SEED)

@@ -46,6 +46,9 @@ GROW_FLAGS: dict[str, dict[str, Any]] = {
     "no_sa": {"anchor": {"lambda_sa": 0.0, "coefficient": 0.0}},
 }
 BASELINES: tuple[str, ...] = ("seed", "scratch", "scratch_residual", "finetune", "multi_experts", "amp")
+# Methods that never read the walking seed (all others do: the GaitSpan ablations compose it, finetune starts
+# from it, amp records it as motion data, seed is it); a comparison of only these needs no seed.
+SEEDLESS: tuple[str, ...] = ("scratch", "scratch_residual", "multi_experts")
 # Methods whose run is another's (same flags): trained once when both are asked for.
 SAME_RUN: dict[str, str] = {"slip3": "gaitspan"}
 
@@ -104,6 +107,9 @@ class Compare:
     """Methods to train and evaluate (see METHOD_INFO in gaitspan.config.compare)."""
     robot: RobotName = "g1_29dof"
     """Embodiment."""
+    seed_policy: Path | None = None
+    """Seed policy (.onnx or a project seed .pt) of every method that uses one (the GaitSpan ablations, finetune,
+    amp's motion data, the seed's own evaluation); default: the robot's released Holosoma seed."""
     budget_seconds: float | None = None
     """Training wall-clock per method [s] (multi_experts: split over its experts); resumes included."""
     steps: int | None = None
@@ -118,8 +124,18 @@ class Compare:
     """Physics threads (0: all cores). On a 2-core machine next to other work: 1."""
     torch_threads: int = 0
     """Torch intra-op threads (0: torch's default)."""
+    terrain: Literal["flat", "mixed"] = "flat"
+    """Training ground of every method: flat, or flat plus mildly uneven patches (the eval sweep stays flat)."""
+    backend: Literal["cpu", "warp"] = "cpu"
+    """Physics of every method's training: mujoco.batch on the CPU, or MuJoCo Warp (GPU, the gpu extra); the
+    eval sweep runs on the CPU backend."""
+    device: str | None = None
+    """Warp backend: cuda / cuda:N / cpu of every method's training (default: this rank's GPU, else the CPU)."""
     seed: int = 0
-    """RNG seed of every training run."""
+    """RNG seed of every training run (with repeats: of repeat 0; repeat k trains with this seed + k)."""
+    repeats: int = 1
+    """Training runs per method: repeat k = 0..N-1 trains with RNG seed (--seed) + k, repeat 0 in DIR/METHOD/,
+    repeat k in DIR/METHOD_rK/; summary.csv and the figures then give the mean and the min-max range."""
     actor_warmup_updates: int | None = None
     """FastSAC critic-only updates before the actor moves, for every method (default: the preset's; PPO: unused)."""
     speeds: tuple[float, ...] = REPORT_SPEEDS
@@ -150,7 +166,7 @@ class Compare:
     overwrite: bool = False
     """Delete the comparison already in --out and start a new one (without it, an existing one is refused)."""
     out: Path = Path("runs/compare")
-    """Comparison folder: one subfolder per method, summary.csv, figures/, report.html."""
+    """Comparison folder: one subfolder per method (and repeat), summary.csv, figures/, report.html."""
 
     def run(self) -> int:
         from gaitspan.train.compare import run_compare

@@ -64,7 +64,8 @@ def plot_metric_vs_speed(
     """One line per policy of ``results[policy][speed][metric]`` against commanded speed.
 
     Speeds above ``ood_from`` (outside the training range) are shaded and labelled "OOD".
-    If a metrics dict also holds ``f"{metric}_std"``, a +-std band is drawn. A constant metric gets an axis
+    If a metrics dict also holds ``f"{metric}_std"``, a +-std band is drawn; if it holds ``f"{metric}_min"`` and
+    ``f"{metric}_max"`` (the range over `gaitspan compare`'s repeats), that band is shaded. A constant metric gets an axis
     from 0 (or [0, 1] for a fraction) instead of a zoom onto rounding noise.
     ``resolution``: the smallest value the metric resolves (a flight time of one control step is a single
     sample without contact, not flight); values at or below it are drawn at 0 as open markers, noted on the plot.
@@ -92,6 +93,14 @@ def plot_metric_vs_speed(
         if speeds and all(std_key in per_speed[s] for s in speeds):
             std = np.array([per_speed[s][std_key] for s in speeds], dtype=float)
             ax.fill_between(speeds, y - std, y + std, color=line.get_color(), alpha=0.2, linewidth=0)
+        lo_key, hi_key = f"{metric}_min", f"{metric}_max"
+        if speeds and all(lo_key in per_speed[s] and hi_key in per_speed[s] for s in speeds):
+            band = [np.array([np.nan if per_speed[s][k] is None else per_speed[s][k] for s in speeds], dtype=float)
+                    for k in (lo_key, hi_key)]
+            if resolution is not None:  # as the line: unresolved values at 0
+                band = [np.where(b <= resolution * (1 + 1e-6), 0.0, b) for b in band]
+            ax.fill_between(speeds, band[0], band[1], color=line.get_color(), alpha=0.2, linewidth=0)
+            all_y += band
     if ood_from is not None and all_speeds and max(all_speeds) > ood_from:
         x_max = max(all_speeds) + 0.05 * (max(all_speeds) - min(all_speeds) + 1e-6)
         ax.axvspan(ood_from, x_max, color=OOD_COLOR, alpha=0.6, zorder=0, linewidth=0)

@@ -4,6 +4,12 @@ Per method, DIR/<method>/ holds its run (checkpoints, TensorBoard logs, config.j
 compare_budget.json, written when its training finished. A method whose policy.pt and budget mark cover the
 asked budget is skipped; any other resumes from its last checkpoint (`--resume` of its run), so an interrupted
 comparison continues where it stopped and a larger budget trains on. The seed is evaluated only.
+
+With ``--repeats N`` every method trains N times, with RNG seeds --seed + k (k = 0..N-1): repeat 0 in
+DIR/<method>/ (the folder of a one-repeat comparison, so an existing comparison is its repeat 0), repeat k >= 1
+in DIR/<method>_r<k>/, each its own run with its own budget mark, lock and eval cache. The seed trains nothing
+and meets the same eval in every repeat: it is evaluated once. The runs go repeat by repeat (every method's
+repeat 0 first), so a comparison stopped part-way has its first repeats complete.
 """
 
 from __future__ import annotations
@@ -15,12 +21,13 @@ import sys
 import time
 from pathlib import Path
 
-from gaitspan.config.compare import BASELINES, GROW_FLAGS, MULTI_EXPERT_BANDS, SAME_RUN, Compare
+from gaitspan.config.compare import BASELINES, GROW_FLAGS, MULTI_EXPERT_BANDS, SAME_RUN, SEEDLESS, Compare
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.errors import GaitSpanError
 from gaitspan.run_folder import FolderLockedError, folder_lock
 from gaitspan.safe_io import load_plain
+from gaitspan.sim.backends import require_backend
 from gaitspan.train.baselines import (
     INTERRUPTED,
     budget_reached,
@@ -44,57 +51,113 @@ def check_compare(cfg: Compare) -> None:
         raise CompareError(f"--budget-seconds must be positive, got {cfg.budget_seconds:g}")
     if not cfg.methods:
         raise CompareError("--methods needs at least one method")
+    if cfg.repeats < 1:
+        raise CompareError(f"--repeats must be 1 or more, got {cfg.repeats}")
     if cfg.eval_envs < 1:
         raise CompareError(f"--eval-envs must be positive, got {cfg.eval_envs}")
     if not cfg.eval_seconds > cfg.eval_warmup:
         raise CompareError(f"--eval-seconds {cfg.eval_seconds:g} leaves nothing to measure after the "
                            f"{cfg.eval_warmup:g} s --eval-warmup")
+    if cfg.seed_policy is not None:
+        path = Path(cfg.seed_policy)
+        if not path.is_file():
+            raise CompareError(f"--seed-policy: file not found: {path}")
+        if path.suffix not in (".onnx", ".pt"):
+            raise CompareError(f"--seed-policy {path}: a seed is an .onnx file or a project seed .pt")
+    require_backend(cfg.backend)
 
 
-def run_dir(cfg: Compare, method: str) -> Path:
-    """The folder a method trains into (a method with another's flags shares that one's, if it runs too)."""
+def repeat_seed(cfg: Compare, repeat: int) -> int:
+    """The RNG seed of a method's repeat ``repeat`` (0-based): --seed + repeat."""
+    return cfg.seed + repeat
+
+
+def run_name(cfg: Compare, method: str, repeat: int = 0) -> str:
+    """The run folder's name: the method's (or that of the method it shares a run with, if that one runs too),
+    with _r<k> for repeat k >= 1."""
     same = SAME_RUN.get(method)
-    return Path(cfg.out) / (same if same in cfg.methods else method)
+    base = same if same in cfg.methods else method
+    return base if repeat == 0 else f"{base}_r{repeat}"
 
 
-def grow_config(cfg: Compare, method: str, out: Path) -> Grow:
-    """The `gaitspan grow` config of an ablation (the baselines take gaitspan's: same preset, envs, budget)."""
+def run_dir(cfg: Compare, method: str, repeat: int = 0) -> Path:
+    """The folder a method's repeat trains into: DIR/<method>/ (repeat 0), DIR/<method>_r<k>/ (repeat k)."""
+    return Path(cfg.out) / run_name(cfg, method, repeat)
+
+
+def schedule(cfg: Compare) -> list[tuple[str, int]]:
+    """(method, repeat) in the order they run: every method's repeat 0, then every method's repeat 1, ...;
+    the seed only in repeat 0 (it trains nothing, and every repeat meets the same eval)."""
+    methods = list(dict.fromkeys(cfg.methods))
+    return [(m, k) for k in range(cfg.repeats) for m in methods if k == 0 or m != "seed"]
+
+
+def grow_config(cfg: Compare, method: str, out: Path, repeat: int = 0) -> Grow:
+    """The `gaitspan grow` config of an ablation (the baselines take gaitspan's: same preset, envs, budget,
+    seed policy, terrain and physics), with the repeat's RNG seed."""
     flags = dict(GROW_FLAGS.get(method, {}))
     anchor = dataclasses.replace(AnchorConfig(), **flags.pop("anchor", {}))
     # One learner for every method, the preset's (cpu: PPO, the fastest CPU path; paper: FastSAC), or --algo.
-    return Grow(robot=cfg.robot, seed=cfg.seed, preset=cfg.preset, algo=cfg.algo, seconds=cfg.budget_seconds,
-                steps=cfg.steps,
-                envs=cfg.envs, threads=cfg.threads, torch_threads=cfg.torch_threads,
+    return Grow(robot=cfg.robot, seed_policy=cfg.seed_policy, seed=repeat_seed(cfg, repeat), preset=cfg.preset,
+                algo=cfg.algo, seconds=cfg.budget_seconds, steps=cfg.steps,
+                envs=cfg.envs, backend=cfg.backend, device=cfg.device, threads=cfg.threads,
+                torch_threads=cfg.torch_threads, terrain=cfg.terrain,
                 actor_warmup_updates=cfg.actor_warmup_updates, anchor=anchor, summary=False, resume=True, out=out,
                 progress=cfg.progress,
                 **flags)
 
 
-def seed_policy_path(robot: str) -> Path:
+def training_config(cfg: Compare, method: str, repeat: int = 0) -> Grow:
+    """The config a (non-seed) method's repeat trains with: `grow_config` of the ablation, or gaitspan's for a
+    baseline (whose trainer gets it resolved), in its run folder."""
+    return grow_config(cfg, method if method in GROW_FLAGS else "gaitspan", run_dir(cfg, method, repeat), repeat)
+
+
+def seed_policy_path(cfg: Compare) -> Path:
+    """--seed-policy, else the robot's released seed (NoSeedError, one line, for a robot without one)."""
     from gaitspan.train.grow import released_seed
 
-    return released_seed(robot)
+    return Path(cfg.seed_policy) if cfg.seed_policy is not None else released_seed(cfg.robot)
 
 
-def train_method(cfg: Compare, method: str) -> dict:
-    """Train one method unless its budget is spent; {'policy', 'status'}."""
+def check_seed(cfg: Compare) -> Path | None:
+    """The comparison's seed file, checked to drive cfg.robot's joints, before anything trains; None when no
+    method asked for uses a seed (SEEDLESS)."""
+    if all(m in SEEDLESS for m in cfg.methods):
+        return None
+    path = seed_policy_path(cfg)
+    from gaitspan.policies.seed import JointMismatchError, SeedPolicy
+    from gaitspan.robots import get_robot
+
+    seed = SeedPolicy.from_onnx(path) if path.suffix == ".onnx" else SeedPolicy.from_checkpoint(path)
+    spec = get_robot(cfg.robot)
+    try:
+        seed.check_robot(spec.joint_names, spec.name)
+    except JointMismatchError as err:
+        raise CompareError(f"--seed-policy {path} does not fit --robot {cfg.robot}: {err}") from None
+    return path
+
+
+def train_method(cfg: Compare, method: str, repeat: int = 0) -> dict:
+    """Train one method's repeat unless its budget is spent; {'policy', 'status'}."""
     if method == "seed":
-        return {"policy": seed_policy_path(cfg.robot), "status": "frozen seed (evaluated only)"}
-    out = run_dir(cfg, method)
+        return {"policy": seed_policy_path(cfg), "status": "frozen seed (evaluated only)"}
+    out = run_dir(cfg, method, repeat)
     policy = out / "policy.pt"
-    if out.name != method and budget_spent(out, cfg.steps, cfg.budget_seconds):
+    if run_name(cfg, method) != method and budget_spent(out, cfg.steps, cfg.budget_seconds):
         return {"policy": policy, "status": f"{out.name}'s run (the same flags)"}
     if budget_spent(out, cfg.steps, cfg.budget_seconds):
         return {"policy": policy, "status": "skipped (budget spent)"}
     try:
-        with folder_lock(out):  # a second compare process trains other methods meanwhile
-            return _train_locked(cfg, method, out, policy)
+        with folder_lock(out):  # a second compare process trains other methods (or repeats) meanwhile
+            return _train_locked(cfg, method, repeat, policy)
     except FolderLockedError:
         return {"policy": None, "status": "skipped (another process is training it)"}
 
 
-def _train_locked(cfg: Compare, method: str, out: Path, policy: Path) -> dict:
-    grow = grow_config(cfg, method if method in GROW_FLAGS else "gaitspan", out)
+def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path) -> dict:
+    grow = training_config(cfg, method, repeat)
+    out = grow.out
     start = time.perf_counter()
     if method in GROW_FLAGS:
         code = grow.run()
@@ -129,7 +192,8 @@ def _train_entry(policy: Path | None) -> dict:
 
 
 def run_compare(cfg: Compare) -> int:
-    """Train, evaluate and report every method; exit code 1 if any method failed (the others still report)."""
+    """Train, evaluate and report every method (and repeat); exit code 1 if any run failed (the others still
+    report)."""
     from gaitspan.eval.compare import evaluate_method, write_compare_report, write_summary
 
     check_compare(cfg)
@@ -137,33 +201,60 @@ def run_compare(cfg: Compare) -> int:
     unknown = [m for m in methods if m not in GROW_FLAGS and m not in BASELINES]
     if unknown:
         raise CompareError(f"unknown methods {unknown}")
+    check_seed(cfg)  # no seed for the robot, or one for another robot: one line before anything trains
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     command = "gaitspan " + shlex.join(sys.argv[1:])
-    runs: dict[str, dict] = {}
-    results: dict[str, dict] = {}
-    for i, method in enumerate(methods):
-        print(f"\n=== [{i + 1}/{len(methods)}] {method} ===")
-        runs[method] = run = train_method(cfg, method)
-        print(f"[compare] {method}: {run['status']}")
+    runs: dict[str, list[dict]] = {}  # per method, one {'policy', 'status', 'repeat', 'seed', 'train'} per repeat
+    results: dict[str, list[dict]] = {}  # per method, one {'repeat', 'seed', 'metrics'} per evaluated repeat
+    plan = schedule(cfg)
+    for i, (method, repeat) in enumerate(plan):
+        seed = None if method == "seed" else repeat_seed(cfg, repeat)
+        label = method if cfg.repeats == 1 or seed is None else f"{method} repeat {repeat} (seed {seed})"
+        print(f"\n=== [{i + 1}/{len(plan)}] {label} ===")
+        run = train_method(cfg, method, repeat)
+        runs.setdefault(method, []).append(run)
+        print(f"[compare] {label}: {run['status']}")
+        run.update(repeat=repeat, seed=seed)
         if run["status"] == "interrupted":
             break  # Ctrl-C stopped its training: stop here, a later call resumes it
         if run["policy"] is None:
             continue
-        cache_dir = out / "seed" if method == "seed" else run_dir(cfg, method)
-        results[method], cached = evaluate_method(cfg, run["policy"], cache_dir)
-        print(f"[compare] {method}: {'eval reused' if cached else 'evaluated'}")
+        cache_dir = out / "seed" if method == "seed" else run_dir(cfg, method, repeat)
+        metrics, cached = evaluate_method(cfg, run["policy"], cache_dir)
+        results.setdefault(method, []).append({"repeat": repeat, "seed": seed, "metrics": metrics})
+        print(f"[compare] {label}: {'eval reused' if cached else 'evaluated'}")
         run["train"] = _train_entry(run["policy"])
-        write_summary(out, results)  # partial results readable while later methods train
+        write_summary(out, results, cfg.repeats)  # partial results readable while later runs train
     page = write_compare_report(cfg, runs, results, command)
-    records = {m: {**r, "policy": None if r["policy"] is None else str(r["policy"])} for m, r in runs.items()}
-    record = {"command": command, "config": dataclasses.asdict(cfg), "methods": records}
+    record = {"command": command, "config": dataclasses.asdict(cfg), "methods": _run_records(cfg, runs)}
     (out / "compare.json").write_text(json.dumps(record, indent=2, default=str))
     print(f"\nwrote {out / 'summary.csv'}, {out / 'figures'} and {page}")
-    if any(r["status"] == "interrupted" for r in runs.values()):
+    everything = [r for rs in runs.values() for r in rs]
+    if any(r["status"] == "interrupted" for r in everything):
         print("[compare] interrupted: run the same command again to continue")
         return INTERRUPTED
-    failed = [m for m, r in runs.items() if r["policy"] is None or r["status"].startswith("failed")]
+    failed = [_run_label(cfg, m, r) for m, rs in runs.items() for r in rs
+              if r["policy"] is None or r["status"].startswith("failed")]
     if failed:
         print(f"[compare] failed: {', '.join(failed)}")
     return 1 if failed else 0
+
+
+def _run_label(cfg: Compare, method: str, run: dict) -> str:
+    return method if cfg.repeats == 1 or run.get("seed") is None else f"{method} repeat {run['repeat']}"
+
+
+def _run_records(cfg: Compare, runs: dict[str, list[dict]]) -> dict[str, dict]:
+    """compare.json's methods: {method: {policy, status, train}} for one repeat (as before repeats existed),
+    {method: {'repeats': [{repeat, seed, policy, status, train}, ...]}} for several."""
+
+    def record(run: dict, keys: tuple[str, ...]) -> dict:
+        entry = {k: run[k] for k in keys if k in run}
+        entry["policy"] = None if run["policy"] is None else str(run["policy"])
+        return entry
+
+    if cfg.repeats == 1:
+        return {m: record(rs[0], ("policy", "status", "train")) for m, rs in runs.items()}
+    return {m: {"repeats": [record(r, ("repeat", "seed", "policy", "status", "train")) for r in rs]}
+            for m, rs in runs.items()}
