@@ -29,7 +29,7 @@ from gaitspan.config.compare import Compare
 from gaitspan.config.eval import ReportConfig, SimVariantName, SweepConfig
 from gaitspan.config.grow import Grow
 from gaitspan.config.robots import RobotName
-from gaitspan.errors import GaitSpanError
+from gaitspan.errors import GaitSpanError, input_file_problem
 from gaitspan.train.seed_training_config import TrainSeed
 
 
@@ -390,10 +390,11 @@ def check_options(cmd) -> None:
             raise UsageError(f"{flag} needs at least one value")
         if key in INPUT_FILES:
             for path in _policy_paths(value) if key == "policy" else [Path(value)]:
-                if not path.is_file():
-                    raise UsageError(f"{flag}: file not found: {path}")
+                if (problem := input_file_problem(path)) is not None:  # missing, a folder, unreadable
+                    raise UsageError(f"{flag}: {problem}")
         if key in INPUT_DIRS and not Path(value).is_dir():
-            raise UsageError(f"{flag}: folder not found: {value}")
+            raise UsageError(f"{flag}: {value} is a file, not a folder" if Path(value).exists()
+                             else f"{flag}: folder not found: {value}")
         if key == "backend":
             from gaitspan.sim.backends import require_backend
 
@@ -440,6 +441,11 @@ def _usage_error_line(text: str) -> str:
     message = ". ".join(s.rstrip(".") for s in body) or text.strip().replace("\n", " ")
     help_cmd = re.search(r"(?:run:?|see)\s+(.+?--help)", hint)
     return message + (f" (see {help_cmd.group(1)})" if help_cmd else "")
+
+
+def one_line(text: str) -> str:
+    """An error message as one line: its lines joined with '; ' (a message never spans lines on the terminal)."""
+    return "; ".join(line.strip() for line in text.strip().splitlines() if line.strip()) or "unknown error"
 
 
 def parse(argv: list[str] | None):
@@ -493,7 +499,7 @@ def main(argv: list[str] | None = None) -> int:
             init_distributed()
         return run_command(cmd)
     except GaitSpanError as err:  # bad input: one clear line, no traceback
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {one_line(str(err))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # what a run had saved stays saved (runners checkpoint on Ctrl-C)
         print("interrupted", file=sys.stderr)

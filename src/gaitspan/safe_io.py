@@ -16,6 +16,7 @@ import enum
 import os
 import re
 import sys
+import warnings
 from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path, PurePath
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gaitspan.errors import GaitSpanError
+from gaitspan.errors import GaitSpanError, input_file_problem, unreadable_reason
 
 PLAIN_LEAVES = (torch.Tensor, str, bytes, int, float, bool, type(None))
 
@@ -43,12 +44,17 @@ class PolicyLoadError(GaitSpanError, ValueError):
 
 def load_plain(path: str | os.PathLike, map_location: torch.device | str = "cpu", what: str = "file") -> Any:
     """``torch.load(path, weights_only=True)`` with one-line errors: OldFormatError for a file that holds
-    pickled objects (how to convert it), UnreadableFileError for anything else that is not a torch file."""
+    pickled objects (how to convert it), UnreadableFileError for anything else that is not a torch file, worded
+    from the file itself (`gaitspan.errors.unreadable_reason`: a folder, empty, truncated, corrupt, another
+    format), never torch's own message."""
     path = Path(path)
-    if not path.is_file():
-        raise UnreadableFileError(f"{what} {path} not found")
+    problem = input_file_problem(path)
+    if problem is not None:
+        raise UnreadableFileError(f"{what} {problem}")
     try:
-        return torch.load(path, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():  # torch warns of pickle protocols before failing on a plain pickle
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            return torch.load(path, map_location=map_location, weights_only=True)
     except Exception as err:
         message = str(err)
         # torch words every weights_only failure "Weights only load failed"; a pickled object names its GLOBAL,
@@ -60,9 +66,7 @@ def load_plain(path: str | os.PathLike, map_location: torch.device | str = "cpu"
                 f"{what} {path} holds pickled objects{obj} and is not loaded, since loading them can run code; "
                 f"convert it once (data only, nothing runs): gaitspan convert {path} NEW.pt (NEW may be the same path)"
             ) from None
-        raise UnreadableFileError(
-            f"cannot read {what} {path} ({type(err).__name__}: {message.splitlines()[0][:120] if message else 'empty'})"
-        ) from None
+        raise UnreadableFileError(f"cannot read {what} {path}: {unreadable_reason(path)}") from None
 
 
 def check_plain(obj: Any, where: str = "state") -> None:
@@ -152,7 +156,7 @@ def convert_file(old: str | os.PathLike, new: str | os.PathLike) -> Path:
         except Exception as err:
             found = re.search(r"GLOBAL ([\w.]+)", str(err))
             what = f"it pickles {found.group(1)}, which is not data convert knows how to rebuild" if found else (
-                f"{type(err).__name__}: {str(err).splitlines()[0][:120] if str(err) else 'empty'}")
+                unreadable_reason(old))
             raise UnreadableFileError(f"cannot convert {old} ({what})") from None
     try:
         plain = to_plain(state, old.name)

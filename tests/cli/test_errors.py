@@ -67,3 +67,97 @@ def test_bad_input_is_one_line_and_exit_code_2(argv, names, tmp_path, g1_seed_pa
     assert not (tmp_path / "policy.pt").exists()  # nothing ran to the end
     assert (run / "last.pt").read_bytes() == b"an earlier run's checkpoint" and sorted(p.name for p in run.iterdir()) \
         == ["compare.json", "last.pt"]  # a refused command changes nothing on disk
+
+
+# ------------------------------------------------------------------------------------------ unreadable files
+# Library internals an error line must never quote (torch's and protobuf's own messages, cut off or not).
+INTERNALS = ("Weights only", "weights_only", "miniz", "PytorchStreamReader", "If yo", "fr)", "DecodeError",
+             "UnpicklingError", "RuntimeError", "KeyError", "EOFError", "Error parsing message", "Wire format",
+             "pickle protocol", "UserWarning")
+
+
+def _bad_files(tmp_path, seed_path):
+    """{name: path} of files no command can load, each wrong in its own way."""
+    import os
+    import pickle
+
+    import torch
+
+    good = tmp_path / "good.pt"
+    torch.save({"kind": "seed", "weights": torch.zeros(4096)}, good)
+    files = {}
+    files["truncated.pt"] = tmp_path / "truncated.pt"
+    files["truncated.pt"].write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    files["random.pt"] = tmp_path / "random.pt"
+    files["random.pt"].write_bytes(bytes(random_bytes(3000)))
+    files["empty.pt"] = tmp_path / "empty.pt"
+    files["empty.pt"].write_bytes(b"")
+    files["text.pt"] = tmp_path / "text.pt"
+    files["text.pt"].write_text("not a checkpoint\n")
+    files["pickle.pt"] = tmp_path / "pickle.pt"
+    files["pickle.pt"].write_bytes(pickle.dumps({"a": 1}, protocol=4))
+    files["folder.pt"] = tmp_path / "folder.pt"
+    files["folder.pt"].mkdir()
+    files["run"] = tmp_path / "a_run"  # a run folder given where its policy is meant
+    files["run"].mkdir()
+    (files["run"] / "policy.pt").write_bytes(good.read_bytes())
+    files["truncated.onnx"] = tmp_path / "truncated.onnx"
+    files["truncated.onnx"].write_bytes(seed_path.read_bytes()[:20000])
+    files["random.onnx"] = tmp_path / "random.onnx"
+    files["random.onnx"].write_bytes(bytes(random_bytes(3000)))
+    assert os.path.getsize(files["truncated.pt"]) > 0
+    return files
+
+
+def random_bytes(n: int) -> list[int]:
+    import random
+
+    rng = random.Random(0)
+    return [rng.randrange(256) for _ in range(n)]
+
+
+# (id, argv with {NAME} = a file of _bad_files and {tmp} = the test's folder, what the line must say)
+FILE_CASES = [
+    ("eval-truncated-pt", ["eval", "--policy", "{truncated.pt}"], ["truncated.pt", "truncated"]),
+    ("eval-random-pt", ["eval", "--policy", "{random.pt}"], ["random.pt", "not a torch file"]),
+    ("eval-empty-pt", ["eval", "--policy", "{empty.pt}"], ["empty.pt", "empty (0 bytes)"]),
+    ("eval-text-pt", ["eval", "--policy", "{text.pt}"], ["text.pt", "a text file, not a torch file"]),
+    ("eval-pickle-pt", ["eval", "--policy", "{pickle.pt}"], ["pickle.pt", "a plain Python pickle"]),
+    ("eval-folder", ["eval", "--policy", "{folder.pt}"], ["folder.pt is a folder, not a file"]),
+    ("eval-run-folder", ["eval", "--policy", "{run}"], ["is a folder, not a file: pass", "policy.pt"]),
+    ("export-truncated-pt", ["export", "--policy", "{truncated.pt}", "--out", "{tmp}/x.onnx"], ["truncated"]),
+    ("convert-random-pt", ["convert", "{random.pt}", "{tmp}/new.pt"], ["random.pt", "not a torch file"]),
+    ("convert-folder", ["convert", "{folder.pt}", "{tmp}/new.pt"], ["folder.pt is a folder"]),
+    ("grow-seed-folder", ["grow", "--seed-policy", "{folder.pt}", *QUICK, "--out", "{tmp}/g"], ["is a folder"]),
+    ("grow-seed-truncated-onnx", ["grow", "--seed-policy", "{truncated.onnx}", *QUICK, "--out", "{tmp}/g"],
+     ["truncated.onnx", "corrupt or truncated"]),
+    ("eval-random-onnx", ["eval", "--policy", "{random.onnx}"], ["random.onnx", "corrupt or truncated"]),
+    ("curve-file-as-folder", ["curve", "--log-dir", "{text.pt}"], ["text.pt is a file, not a folder"]),
+    ("grow-resume-truncated-checkpoint", ["grow", "--resume", *QUICK, "--out", "{resume}"],
+     ["last.pt", "truncated", "--overwrite"]),
+]
+
+
+@pytest.mark.parametrize("argv, fragments", [pytest.param(a, f, id=i) for i, a, f in FILE_CASES])
+def test_an_unreadable_file_is_one_line_naming_it(argv, fragments, tmp_path, g1_seed_path, run_gaitspan):
+    """A truncated, random, empty, text or pickle .pt, a corrupt ONNX, a folder where a file is meant: rc 2 and
+    one line naming the file and what is wrong with it, never a library's own (cut-off) message."""
+    files = _bad_files(tmp_path, g1_seed_path)
+    resume = tmp_path / "resume"  # a run whose checkpoint was cut off
+    resume.mkdir()
+    (resume / "last.pt").write_bytes(files["truncated.pt"].read_bytes())
+    names = {k: str(v) for k, v in files.items()} | {"tmp": str(tmp_path), "resume": str(resume)}
+    args = [names[a[1:a.index("}")]] + a[a.index("}") + 1:] if a.startswith("{") else a for a in argv]
+    if args[0] == "eval":
+        args += ["--out", str(tmp_path / "e")]
+    done = run_gaitspan(*args, cwd=tmp_path)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: "), done.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+    for internal in INTERNALS:
+        assert internal not in lines[0], lines[0]
+    assert "not found" not in lines[0]  # every file here exists: a folder is a folder, not a missing file
+    assert (resume / "last.pt").read_bytes() == files["truncated.pt"].read_bytes()  # a refused resume changes nothing

@@ -370,11 +370,11 @@ def test_mixed_hidden_activations_are_refused(tmp_path):
 def test_text_file_named_onnx_is_one_clear_error(assets, tmp_path, capsys):
     bad = tmp_path / "notes.onnx"
     bad.write_text("this is a text file, not a model\n")
-    with pytest.raises(OnnxPolicyError, match=r"notes\.onnx: not a readable ONNX model \("):
+    with pytest.raises(OnnxPolicyError, match=r"cannot read ONNX model .*notes\.onnx: a text file, not an ONNX model$"):
         SeedPolicy.from_onnx(bad)
     assert main(["eval", "--robot", "g1_29dof", "--policy", str(bad), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("error: ") and "not a readable ONNX model" in err[0]
+    assert len(err) == 1 and err[0].startswith("error: ") and "cannot read ONNX model" in err[0]
 
 
 def test_external_data_is_refused_before_any_file_is_opened(tmp_path):

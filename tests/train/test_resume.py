@@ -166,7 +166,7 @@ def test_missing_buffer_file_refills_with_a_note(tmp_path, capsys):
 
 def test_checkpoint_missing_a_key_is_one_clear_error(tmp_path):
     save_checkpoint(tmp_path / CHECKPOINT_NAME, {"format": 1, "global_step": 3})
-    with pytest.raises(CorruptCheckpointError, match=r"missing key 'agent'; start without --resume"):
+    with pytest.raises(CorruptCheckpointError, match=r"missing key 'agent'; pass --overwrite to start the run again"):
         Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=10, resume=True), tmp_path)
 
 

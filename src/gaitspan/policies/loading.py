@@ -10,7 +10,7 @@ from typing import Callable
 
 import torch
 
-from gaitspan.errors import GaitSpanError
+from gaitspan.errors import GaitSpanError, input_file_problem
 from gaitspan.policies.seed import JointMismatchError, ObservationSizeError, SeedPolicy
 from gaitspan.safe_io import PolicyLoadError, UnreadableFileError, load_plain
 
@@ -29,8 +29,9 @@ def parse_policy_args(args: tuple[str, ...] | list[str]) -> list[tuple[str, Path
         if not sep:
             name, path = Path(arg).stem, arg
         p = Path(path)
-        if not p.is_file():
-            raise PolicyLoadError(f"policy file not found: {p}")
+        problem = input_file_problem(p)
+        if problem is not None:
+            raise PolicyLoadError(f"policy {problem}")
         out.append((name, p))
     names = [n for n, _ in out]
     if len(set(names)) != len(names):

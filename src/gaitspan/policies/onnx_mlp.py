@@ -23,7 +23,7 @@ import torch
 from onnx import numpy_helper
 from torch import nn
 
-from gaitspan.errors import GaitSpanError
+from gaitspan.errors import GaitSpanError, input_file_problem, unreadable_reason
 
 SUPPORTED_OPS = (
     "Add", "Concat", "Constant", "Div", "Elu", "Gemm", "Identity", "LayerNormalization", "MatMul", "Mul", "Pow",
@@ -48,12 +48,16 @@ class OnnxMLP:
 
 def load_onnx_model(path: str | Path) -> onnx.ModelProto:
     """The model at `path`, checked: readable, self-contained (no external data), only `SUPPORTED_OPS`."""
+    problem = input_file_problem(path)
+    if problem is not None:
+        raise OnnxPolicyError(f"ONNX model {problem}")
     try:
         model = onnx.load(str(path), load_external_data=False)  # never open files the model names
-    except Exception as err:  # a text or truncated file: protobuf's DecodeError, or an OSError
-        raise OnnxPolicyError(f"{path}: not a readable ONNX model ({type(err).__name__}: {err})") from None
+    except Exception:  # a text or truncated file: protobuf's DecodeError, worded from the file's bytes instead
+        raise OnnxPolicyError(f"cannot read ONNX model {path}: {unreadable_reason(path, 'onnx')}") from None
     if not model.graph.node or not model.graph.output:
-        raise OnnxPolicyError(f"{path}: not a readable ONNX model (no graph)")
+        why = "the file is empty (0 bytes)" if Path(path).stat().st_size == 0 else "an ONNX model without a graph"
+        raise OnnxPolicyError(f"cannot read ONNX model {path}: {why}")
     source = Path(path).name
     tensors = [*model.graph.initializer, *(a.t for n in model.graph.node for a in n.attribute if a.HasField("t"))]
     if any(t.data_location == onnx.TensorProto.EXTERNAL for t in tensors):

@@ -8,6 +8,7 @@ import dataclasses
 import json
 import os
 import random
+import re
 import tempfile
 from pathlib import Path
 
@@ -45,15 +46,43 @@ class CorruptCheckpointError(GaitSpanError, ValueError):
     """A checkpoint file that cannot be read back (truncated, overwritten, not a checkpoint)."""
 
 
-def load_checkpoint(path: str | os.PathLike, map_location: torch.device | str = "cpu") -> dict:
-    """A checkpoint dict, loaded as plain data only (weights_only=True); OldFormatError for a pickled one."""
+RESTART_HINT = "pass --overwrite to start the run again there, or another --out"
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: torch.device | str = "cpu", hint: str = RESTART_HINT) -> dict:
+    """A checkpoint dict, loaded as plain data only (weights_only=True); OldFormatError for a pickled one. An
+    unreadable file is a CorruptCheckpointError that ends with ``hint`` (what to do; "" for none)."""
     try:
         state = load_plain(path, map_location, what="checkpoint")  # OldFormatError passes through
     except UnreadableFileError as err:
-        raise CorruptCheckpointError(f"{err}; start without --resume or use another run folder") from None
+        raise CorruptCheckpointError(f"{err}; {hint}" if hint else str(err)) from None
     if not isinstance(state, dict):
         raise CorruptCheckpointError(f"{path} is not a GaitSpan checkpoint")
     return state
+
+
+def mismatch_words(err: BaseException) -> str:
+    """A state dict that does not load, in a few words of our own: which tensors differ in size, which keys are
+    missing or unexpected (torch's message runs to many lines of shapes)."""
+    message = str(err)
+    sizes = re.findall(r"size mismatch for ([\w.]+)", message)
+    missing = re.search(r"Missing key\(s\) in state_dict: ([^\n]*)", message)
+    unexpected = re.search(r"Unexpected key\(s\) in state_dict: ([^\n]*)", message)
+
+    def keys(found) -> list[str]:
+        return re.findall(r'"([^"]+)"', found.group(1)) if found else []
+
+    parts = []
+    if sizes:
+        parts.append(f"{len(sizes)} tensor{'s' if len(sizes) > 1 else ''} of another size, e.g. {sizes[0]}: networks "
+                     "of another size than this run's")
+    for label, names in (("missing", keys(missing)), ("unexpected", keys(unexpected))):
+        if names:
+            parts.append(f"{len(names)} {label} key{'s' if len(names) > 1 else ''}, e.g. {names[0]}")
+    if parts:
+        return "; ".join(parts)
+    first = message.strip().splitlines()[0] if message.strip() else ""
+    return first if first and len(first) <= 160 else type(err).__name__
 
 
 def seed_everything(seed: int) -> None:
@@ -168,9 +197,9 @@ class RunCheckpoints:
             set_rng_state(state["rng"])
             self._load_extra_checkpoint_state(state)
         except KeyError as err:
-            raise CorruptCheckpointError(f"checkpoint {path} is missing key {err}; start without --resume") from None
+            raise CorruptCheckpointError(f"checkpoint {path} is missing key {err}; {RESTART_HINT}") from None
         except (RuntimeError, ValueError, TypeError) as err:  # e.g. networks of another size than this run's
-            what = " ".join(str(err).split()) or type(err).__name__  # one line
-            raise CorruptCheckpointError(f"checkpoint {path} does not fit this run ({what[:240]})") from None
+            raise CorruptCheckpointError(f"checkpoint {path} does not fit this run ({mismatch_words(err)}); "
+                                         f"{RESTART_HINT}") from None
         self.resumed_from = path
         print(f"{self.log_prefix} resumed from {path} at global step {self.global_step}")

@@ -37,6 +37,7 @@ from gaitspan.train.checkpoint import (
     CHECKPOINT_NAME,
     NAN_CHECKPOINT_NAME,
     load_checkpoint,
+    mismatch_words,
     save_checkpoint,
     seed_everything,
 )
@@ -112,7 +113,7 @@ class Runner(RunnerBase):
             return refill("several ranks (buffer shards are not saved)" if self.distributed
                           else f"{self.checkpoint_path} records no replay buffer")
         try:
-            data = load_checkpoint(self.replay_path, map_location=self.device)
+            data = load_checkpoint(self.replay_path, map_location=self.device, hint="")  # a note, then a refill
         except GaitSpanError as err:
             return refill(str(err))
         if data.get("token") != saved.get("token"):
@@ -120,7 +121,7 @@ class Runner(RunnerBase):
         try:
             self.replay.load_state_dict(data["buffer"])
         except (KeyError, ValueError) as err:
-            return refill(f"{self.replay_path} does not fit this run ({err})")
+            return refill(f"{self.replay_path} does not fit this run ({mismatch_words(err)})")
         print(f"[runner] replay buffer restored from {self.replay_path} ({len(self.replay)} transitions)")
 
     def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
