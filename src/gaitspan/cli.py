@@ -110,7 +110,8 @@ class Eval:
 @dataclass
 class Report:
     """Sweep (in-distribution and OOD speeds), speed ramp and terrain table of policies, as one offline HTML page.
-    A grown policy's seed is reported beside it."""
+    A grown policy's seed is reported beside it. Prints its plan and rough cost before it starts (the full report
+    of a grown policy and its seed: about 12 min on 2 cores); --quick is a look in about a minute."""
 
     policy: tuple[str, ...]
     """PATH or NAME=PATH: an ONNX seed, a project seed .pt or a grown policy .pt; several side by side."""
@@ -126,17 +127,22 @@ class Report:
     overwrite: bool = False
     """Replace the report already in --out."""
 
+    def resolved(self) -> Report:
+        """This command with --quick's values filled in (`ReportConfig.profiled`)."""
+        return dataclasses.replace(self, report=self.report.profiled())
+
     def run(self) -> int:
         from gaitspan.eval.report import write_report
         from gaitspan.eval.terrain import parse_terrain
         from gaitspan.policies.loading import parse_policy_args
 
-        for t in self.report.terrains:
+        cfg = self.report.profiled()
+        for t in cfg.terrains:
             parse_terrain(t)  # fail before any rollout
         policies = parse_policy_args(self.policy)
         out = results_dir("report", self.out, policies, "report.html", self.overwrite)
-        page = write_report(policies, self.report, out, _command_line(), keep_pdf=self.keep_pdf,
-                            progress=self.progress)
+        page = write_report(policies, cfg, out, _command_line(), keep_pdf=self.keep_pdf,
+                            progress=self.progress)  # prints its plan and rough cost first (gaitspan.eval.plan)
         print(f"wrote {page}")
         return 0
 
@@ -269,8 +275,9 @@ SUBCOMMANDS = {
 
 def results_dir(kind: str, out: Path | None, policies: list[tuple[str, Path]], marker: str, overwrite: bool) -> Path:
     """``out``, unless it holds earlier results (``marker``) and ``overwrite`` is off; by default a new folder
-    ``{kind}-DATE-TIME`` next to the first policy (under ``out/`` when that is an asset, a file git tracks,
-    e.g. in zoo/, or not writable). The folder is created and checked writable before any work."""
+    ``{kind}-DATE-TIME`` next to the first policy, unless that would put it into a git work tree unignored (a zoo
+    policy, any file of the repository outside runs/), the policy is an asset, or its folder is not writable:
+    then under ``out/`` (git-ignored here). The folder is created and checked writable before any work."""
     from gaitspan.run_folder import ensure_writable
 
     if out is not None:
@@ -278,9 +285,10 @@ def results_dir(kind: str, out: Path | None, policies: list[tuple[str, Path]], m
             raise UsageError(f"{out} already holds {marker}: pass --overwrite to replace it, or another --out")
         return ensure_writable(out)  # before the sweep, so no work is lost to an unwritable folder
     first = Path(policies[0][1]).absolute()
-    beside = os.access(first.parent, os.W_OK) and not _is_asset(first) and not _is_tracked(first)
-    parent = first.parent if beside else Path("out")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    beside = (os.access(first.parent, os.W_OK) and not _is_asset(first) and not _is_tracked(first)
+              and not _unignored_in_git(first.parent / f"{kind}-{stamp}"))
+    parent = first.parent if beside else Path("out")
     path, n = parent / f"{kind}-{stamp}", 1
     while path.exists():
         n += 1
@@ -298,6 +306,18 @@ def _is_tracked(path: Path) -> bool:
     except (OSError, subprocess.SubprocessError):
         return False
     return done.returncode == 0
+
+
+def _unignored_in_git(path: Path) -> bool:
+    """Whether ``path`` lies in a git work tree and is not git-ignored there (results would show up in git status)."""
+    import subprocess
+
+    try:
+        done = subprocess.run(["git", "-C", str(path.parent), "check-ignore", "-q", path.name],
+                              capture_output=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return done.returncode == 1  # 0: ignored, 1: not ignored, 128: not a work tree (or no git)
 
 
 def _is_asset(path: Path) -> bool:
@@ -377,7 +397,7 @@ def _policy_paths(value) -> list[Path]:
 def check_options(cmd) -> None:
     """Raise UsageError for the first value no run can use: counts <= 0, non-positive durations, a rollout no
     longer than its warm-up, a missing input file (BackendUnavailableError: a backend not installed here)."""
-    opts = options(cmd)
+    opts = options(cmd.resolved() if hasattr(cmd, "resolved") else cmd)  # preset / profile values filled in
     for flag, value in opts.items():
         key = flag.rsplit(".", 1)[-1].removeprefix("--")
         if value is None or isinstance(value, bool):

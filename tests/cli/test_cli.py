@@ -122,6 +122,27 @@ def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch
     assert cli.results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=True) == first
 
 
+def test_results_never_land_unignored_in_a_git_work_tree(tmp_path, monkeypatch):
+    """Beside a policy in a git-ignored folder (runs/), under out/ for any other file of a work tree (an untracked
+    policy in zoo/ included), so eval and report never add files to git status."""
+    monkeypatch.chdir(tmp_path)
+    repo = tmp_path / "repo"
+    (repo / "runs" / "a").mkdir(parents=True)
+    (repo / "zoo").mkdir()
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    (repo / ".gitignore").write_text("/runs/\n/out/\n")
+    ignored, untracked = repo / "runs" / "a" / "policy.pt", repo / "zoo" / "new.pt"
+    ignored.write_bytes(b"")
+    untracked.write_bytes(b"")
+    assert cli.results_dir("eval", None, [("g", ignored)], "metrics.json", False).parent == ignored.parent
+    assert cli.results_dir("report", None, [("n", untracked)], "report.html", False).parent == Path("out")
+    # the repository's own out/ is git-ignored
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run(["git", "-C", str(root), "check-ignore", "-q", "out/eval-x"], capture_output=True)
+    if done.returncode != 128:  # a checkout with its .git (not an exported tree)
+        assert done.returncode == 0
+
+
 def test_usage_error_box_becomes_one_line():
     box = """╭─ Value error ─────────────────────────────────────────────╮
 │ Error parsing --envs: invalid literal for int() with base 10: 'x' │

@@ -7,6 +7,7 @@ fields keep their library names.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Annotated, Literal
 
@@ -52,6 +53,13 @@ class SweepConfig:
 
 
 REPORT_SPEEDS = (0.5, 1.0, 1.5, 2.0, 2.2, 2.5)  # above IN_DISTRIBUTION_MAX is marked OOD
+# `gaitspan report --quick`: the same page in about a minute on 2 cores for a grown policy and its seed (the full
+# report takes about 12): fewer speeds (one OOD), 2 envs x 8 s, a shorter ramp, two terrains at 1 m/s. Each value
+# replaces the full report's default only where that option was left at its default, so a given option wins.
+QUICK_REPORT: dict[str, object] = {
+    "speeds": (0.5, 1.0, 1.5, 2.0, 2.5), "envs_per_speed": 2, "seconds": 8.0, "warmup_s": 3.0,
+    "ramp_seconds": 10.0, "terrains": ("rough:0.04", "push:0.6"), "terrain_speeds": (1.0,),
+}
 
 
 @dataclass
@@ -75,3 +83,17 @@ class ReportConfig:
     """Also compare these simulations at --terrain-speeds, e.g. --sim2sim rl-ready official."""
     include_seed: bool = True
     """Report a grown policy's seed (carried in its checkpoint) beside it, unless that seed is given too."""
+    quick: bool = False
+    """A quick look, about 1 min for a grown policy and its seed on 2 cores (the full report: about 12): the
+    speeds 0.5, 1, 1.5, 2 and 2.5 m/s with 2 envs x 8 s each (3 s warm-up), a 10 s ramp, the terrains rough:0.04
+    and push:0.6 at 1 m/s. An option given beside --quick keeps its value."""
+
+    def profiled(self) -> ReportConfig:
+        """This config with `QUICK_REPORT` filled into the options left at their default, when ``quick``."""
+        if not self.quick:
+            return self
+        full = ReportConfig()
+        in_sweep = {f.name for f in dataclasses.fields(SweepConfig)}
+        sweep = {k: v for k, v in QUICK_REPORT.items() if k in in_sweep and getattr(self.sweep, k) == getattr(full.sweep, k)}
+        top = {k: v for k, v in QUICK_REPORT.items() if k not in in_sweep and getattr(self, k) == getattr(full, k)}
+        return dataclasses.replace(self, sweep=dataclasses.replace(self.sweep, **sweep), **top)

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from gaitspan.config.eval import ReportConfig
 from gaitspan.eval import figures
 from gaitspan.eval.metrics import as_numpy
+from gaitspan.eval.plan import report_plan
 from gaitspan.eval.ramp import RampConfig, RampResult, ramp_band_metrics, run_ramp
 from gaitspan.eval.sim2sim import VARIANTS, run_sim2sim
 from gaitspan.eval.sweep import (
@@ -327,6 +328,7 @@ def write_report(policies: list[tuple[str, Path]], cfg: ReportConfig, out_dir: P
     origin: dict[str, str] = {}
     if cfg.include_seed:
         policies, origin = with_seeds(policies, out_dir)
+    print("\n".join(report_plan(cfg, [name for name, _ in policies])), flush=True)  # before any rollout
     results = evaluate(policies, cfg, progress=progress)
     for seed_name, grown in origin.items():
         results[seed_name]["seed_of"] = grown

@@ -49,14 +49,25 @@ def format_summary(robot: str, grown: Path, seed: Path, cfg: SweepConfig, metric
                      "~2 h (zoo/learning_speed); continue this run with --resume --seconds N.")
     speeds = " ".join(f"{v:g}" for v in cfg.speeds)
     q = shlex.quote
+    report = f"gaitspan report --robot {robot} --policy grown={q(str(grown))}"
     lines += [
         f"policy: {grown}",
         "next:",
-        f"  gaitspan report --robot {robot} --policy grown={q(str(grown))} --out {q(str(grown.parent / 'report'))}",
+        f"  {report} --quick --out {q(str(grown.parent / 'report-quick'))}   # {report_minutes(True)}",
+        f"  {report} --out {q(str(grown.parent / 'report'))}   # the full report, {report_minutes(False)}",
         f"  gaitspan eval --robot {robot} --policy grown={q(str(grown))} seed={q(str(seed))} --speeds {speeds} "
         f"--envs 8 --seconds 20",
     ]
     return "\n".join(lines)
+
+
+def report_minutes(quick: bool) -> str:
+    """'about 50 s' / 'about 12 min': what `gaitspan report` of the grown policy and its seed costs on 2 cores."""
+    from gaitspan.config.eval import ReportConfig
+    from gaitspan.eval.plan import REPORT_SIM_RATE, duration_words, report_env_seconds
+
+    cfg = ReportConfig(quick=quick).profiled()
+    return duration_words(report_env_seconds(cfg, policies=2) / REPORT_SIM_RATE)
 
 
 def grew(metrics: dict[str, dict[float, dict]], speeds) -> bool:
