@@ -16,7 +16,7 @@ CASES = [
     ("eval-seconds-within-warmup", ["eval", "--policy", "{seed}", "--seconds", "3"], "warm-up"),
     ("grow-seconds-negative", ["grow", "--seconds", "-5", "--out", "{tmp}"], "--seconds"),
     ("eval-warmup-negative", ["eval", "--policy", "{seed}", "--warmup", "-1"], "--warmup"),
-    ("grow-no-budget", ["grow", "--seconds", "None", "--steps", "None", "--out", "{tmp}"], "--steps"),
+    ("train-seed-no-budget", ["train-seed", "--seconds", "None", "--steps", "None", "--out", "{tmp}"], "--steps"),
     ("grow-missing-seed", ["grow", "--seed-policy", "{tmp}/nope.onnx", "--out", "{tmp}"], "nope.onnx"),
     ("eval-missing-policy", ["eval", "--policy", "grown={tmp}/nope.pt"], "nope.pt"),
     ("eval-text-onnx", ["eval", "--policy", "{text}", "--seconds", "1", "--warmup", "0", "--envs", "1",

@@ -1,6 +1,8 @@
 """`gaitspan grow`'s config: light (no torch, no MuJoCo), so the CLI parses and prints help fast.
 
-Fields whose default is None are set by the preset (`PRESETS`); a value given on the command line wins.
+Fields whose default is None are set by the preset (`PRESETS`); a value given on the command line wins. The budget
+too: with neither --seconds nor --steps, the preset's (`preset_budget`: cpu 300 s, paper the paper's per-robot
+iterations as env steps).
 """
 
 from __future__ import annotations
@@ -15,16 +17,33 @@ from gaitspan.config.robots import RobotName
 
 Variant = Literal["gaitspan", "vanilla", "single_scale_16", "global", "hard_partition", "hardcoded_phase_scaling"]
 
-# What each preset sets. paper: the paper's training setup (Appendix, General Training Setup), meant for a GPU.
-# cpu: a 2-core machine; every value here that differs from paper is a CPU-stability or CPU-speed choice.
+# What each preset sets. paper: the paper's training setup (Appendix, General Training Setup), meant for a GPU:
+# the warp backend where CUDA and MuJoCo Warp are present ("auto"), flat and mildly uneven ground ("mixed"), and
+# the per-robot iteration budget (`PAPER_ITERATIONS`). cpu: a 2-core machine; every value here that differs from
+# paper is a CPU-stability or CPU-speed choice. Both keep the 1 rad action cap (notes/DESIGN-NOTES.md, "The paper
+# preset, whole").
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": dict(algo="fastsac", envs=4096, actor_lr=3e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=0,
                   residual_range=None, residual_range_run=None, residual_log_std_init=None,
-                  tracking_sigma_speed_ref=0.0, feet_phase="always", ppo_symmetry="off"),
+                  tracking_sigma_speed_ref=0.0, feet_phase="always", ppo_symmetry="off", backend="auto",
+                  terrain="mixed"),
     "cpu": dict(algo="ppo", envs=256, actor_lr=1e-4, critic_lr=3e-4, alpha_lr=3e-4, actor_warmup_updates=300,
                 residual_range=0.5, residual_range_run=1.5, residual_log_std_init=-4.0,
-                tracking_sigma_speed_ref=1.0, feet_phase="walking", ppo_symmetry="off"),
+                tracking_sigma_speed_ref=1.0, feet_phase="walking", ppo_symmetry="off", backend="cpu",
+                terrain="flat"),
 }
+# The paper's training iterations per robot (Appendix, "Robot-specific configurations": T1 100K, K1 100K, G1 50K).
+# One FastSAC iteration is one step of every parallel env (with its updates), so they are --steps here.
+PAPER_ITERATIONS: dict[str, int] = {"g1": 50_000, "t1": 100_000, "k1": 100_000}
+CPU_SECONDS = 300.0  # the cpu preset's budget: the README's 5-minute quick look
+
+
+def preset_budget(preset: str, robot: str) -> dict[str, Any]:
+    """The budget a run gets when given neither --seconds nor --steps: cpu 300 s of wall-clock; paper the
+    paper's iterations for the robot's family as env steps (G1 50,000, T1 and K1 100,000)."""
+    if preset == "paper":
+        return {"steps": PAPER_ITERATIONS[robot.split("_")[0]]}
+    return {"seconds": CPU_SECONDS}
 
 
 def preset_help(name: str) -> str:
@@ -43,18 +62,25 @@ class Grow:
     seed: int = 0
     """RNG seed of the env and the learner (fixes a CPU run)."""
     preset: Literal["cpu", "paper"] = "cpu"
-    """Learner and growth settings; the fields marked (cpu: ..., paper: ...) take the preset's value unless given."""
+    """Learner and growth settings; the fields marked (paper: ..., cpu: ...) take the preset's value unless given.
+    paper is the paper's whole setup: FastSAC, 4096 envs, learning rates 3e-4, the warp backend where CUDA and
+    MuJoCo Warp are present (else cpu, with a note), mixed terrain, the paper's iterations as the budget (G1
+    50,000 steps, T1 and K1 100,000) and the 1 rad action cap (kept; notes/DESIGN-NOTES.md, "The paper preset,
+    whole"). cpu: PPO, 256 envs, flat ground, 300 s."""
     algo: Literal["fastsac", "ppo"] | None = None
     """Learner: FastSAC (the paper's) or PPO on the same composed actor; PPO grows fastest on a 2-core CPU
     (benchmarks/learning_speed.py) (paper: fastsac, cpu: ppo)."""
-    seconds: float | None = 300.0
-    """Wall-clock budget of the run, resumes included."""
+    seconds: float | None = None
+    """Wall-clock budget of the run, resumes included. With neither --seconds nor --steps, the preset's budget:
+    cpu 300 s (a quick look), paper the paper's iterations as --steps (G1 50,000, T1 and K1 100,000). With one of
+    them given, only that one."""
     steps: int | None = None
-    """Step budget of the run (vectorised env steps), resumes included."""
+    """Step budget of the run (vectorised env steps; one FastSAC iteration each), resumes included."""
     envs: int | None = None
     """Parallel envs (paper: 4096, cpu: 256)."""
-    backend: Literal["cpu", "warp"] = "cpu"
-    """Physics: mujoco.batch on the CPU, or MuJoCo Warp (GPU)."""
+    backend: Literal["cpu", "warp", "auto"] | None = None
+    """Physics: mujoco.batch on the CPU, MuJoCo Warp (GPU), or auto: warp where MuJoCo Warp is installed and
+    torch sees a CUDA GPU, else cpu with a note (paper: auto, cpu: cpu)."""
     device: str | None = None
     """Warp backend: cuda / cuda:N / cpu (default: this rank's GPU, else the CPU)."""
     threads: int = 0
@@ -63,8 +89,8 @@ class Grow:
     """Torch intra-op threads (0: torch's default). On a 2-core machine next to other work: 1."""
     max_speed: float = 2.2
     """Top commanded forward speed (m/s): the command range and the memory's speed range [0, max_speed]."""
-    terrain: Literal["flat", "mixed"] = "flat"
-    """Training ground: flat, or flat plus mildly uneven patches (the paper trains on both)."""
+    terrain: Literal["flat", "mixed"] | None = None
+    """Training ground: flat, or flat plus mildly uneven patches, as the paper trains (paper: mixed, cpu: flat)."""
     variant: Variant = "gaitspan"
     """Composition: gaitspan (full memory), vanilla (seed + residual), single_scale_16, global, hard_partition,
     hardcoded_phase_scaling (fixed speed schedule of the phase scale, no memory)."""
@@ -136,11 +162,36 @@ class Grow:
     """Run folder: checkpoints, TensorBoard logs, config.json, policy.pt."""
 
     def resolved(self) -> Grow:
-        """This config with the preset's values filled into the fields left at None."""
+        """This config with the preset's values filled into the fields left at None, backend auto resolved
+        (`gaitspan.sim.backends.auto_backend`) and, with no budget given, the preset's (`preset_budget`)."""
         values = {k: v for k, v in PRESETS[self.preset].items() if getattr(self, k) is None}
-        return dataclasses.replace(self, **values)
+        cfg = dataclasses.replace(self, **values)
+        if cfg.backend == "auto":
+            from gaitspan.sim.backends import auto_backend
+
+            cfg = dataclasses.replace(cfg, backend=auto_backend()[0])
+        if cfg.seconds is None and cfg.steps is None:
+            cfg = dataclasses.replace(cfg, **preset_budget(cfg.preset, cfg.robot))
+        return cfg
+
+    def preset_notes(self) -> list[str]:
+        """What the preset chose that a user may not expect, printed before the run: the paper's budget, and
+        auto's fall-back to the CPU backend (with why)."""
+        cfg, notes = self.resolved(), []
+        if (self.backend or PRESETS[self.preset]["backend"]) == "auto" and cfg.backend == "cpu":
+            from gaitspan.sim.backends import auto_backend
+
+            notes.append(f"note: --preset {self.preset}: {auto_backend()[1]}, so the physics runs on the CPU "
+                         f"backend; {cfg.envs} envs there are slow (--envs, --seconds for a look)")
+        if self.seconds is None and self.steps is None and self.preset == "paper":
+            family = cfg.robot.split("_")[0].upper()
+            notes.append(f"note: --preset paper: {cfg.steps:,} steps of {cfg.envs} envs, the paper's {family} training "
+                         "iterations (--seconds or --steps to change)")
+        return notes
 
     def run(self) -> int:
         from gaitspan.train.grow import run_grow
 
+        for note in self.preset_notes():
+            print(note, flush=True)
         return run_grow(self.resolved())

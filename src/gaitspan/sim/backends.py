@@ -27,3 +27,16 @@ def require_backend(backend: str) -> None:
         raise BackendUnavailableError(
             f"--backend warp needs MuJoCo Warp, but {' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} "
             "not installed: pip install -e '.[gpu]' (on a machine with a GPU), or pass --backend cpu")
+
+
+def auto_backend() -> tuple[str, str | None]:
+    """('warp', None) where MuJoCo Warp is installed and torch sees a CUDA GPU; else ('cpu', why not), e.g. for
+    ``--preset paper``'s backend auto. torch is imported only when MuJoCo Warp is there."""
+    missing = [package for module, package in WARP_MODULES.items() if importlib.util.find_spec(module) is None]
+    if missing:
+        return "cpu", f"MuJoCo Warp is not installed ({' and '.join(missing)}; pip install -e '.[gpu]')"
+    import torch
+
+    if not torch.cuda.is_available():
+        return "cpu", "torch sees no CUDA GPU"
+    return "warp", None

@@ -1,0 +1,85 @@
+"""`--preset paper` is the paper's whole setup (issue 24 item 9): FastSAC at 4096 envs, the warp backend where
+CUDA and MuJoCo Warp are present, mixed terrain, the paper's per-robot iterations as the budget, and the action box
+as decided in notes/DESIGN-NOTES.md; `gaitspan grow` with no options stays the cpu preset's 5-minute look."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from gaitspan import cli
+from gaitspan.config.grow import CPU_SECONDS, PAPER_ITERATIONS, PRESETS, Grow, preset_budget
+from gaitspan.config.robots import ROBOT_NAMES
+from gaitspan.sim import backends
+
+
+def test_grow_with_no_options_is_todays_cpu_run():
+    cfg = Grow().resolved()
+    assert (cfg.preset, cfg.algo, cfg.envs, cfg.backend, cfg.terrain, cfg.seconds, cfg.steps) == (
+        "cpu", "ppo", 256, "cpu", "flat", 300.0, None)
+    assert (cfg.residual_range, cfg.residual_range_run, cfg.actor_warmup_updates, cfg.feet_phase) == (
+        0.5, 1.5, 300, "walking")
+    assert Grow().preset_notes() == []
+    # a budget given alone is the only budget (compare passes --steps alone to every method)
+    assert (Grow(steps=10).resolved().seconds, Grow(seconds=60.0).resolved().steps) == (None, None)
+
+
+@pytest.mark.parametrize("robot", ROBOT_NAMES)
+def test_the_paper_preset_trains_each_robot_for_the_papers_iterations(robot, monkeypatch):
+    monkeypatch.setattr(backends, "auto_backend", lambda: ("warp", None))
+    cfg = Grow(preset="paper", robot=robot).resolved()
+    expected = {"g1": 50_000, "t1": 100_000, "k1": 100_000}[robot.split("_")[0]]
+    assert (cfg.steps, cfg.seconds) == (expected, None)
+    assert (cfg.algo, cfg.envs, cfg.terrain, cfg.backend) == ("fastsac", 4096, "mixed", "warp")
+    assert (cfg.actor_lr, cfg.critic_lr, cfg.alpha_lr, cfg.residual_range) == (3e-4, 3e-4, 3e-4, None)
+    notes = Grow(preset="paper", robot=robot).preset_notes()
+    assert notes == [f"note: --preset paper: {expected:,} steps of 4096 envs, the paper's "
+                     f"{robot.split('_')[0].upper()} training iterations (--seconds or --steps to change)"]
+    monkeypatch.setattr(backends, "require_backend", lambda backend: None)  # as on a machine with MuJoCo Warp
+    cli.check_options(Grow(preset="paper", robot=robot))  # a budget, a backend, envs that fit in memory
+
+
+def test_without_cuda_the_paper_preset_says_it_runs_on_the_cpu(monkeypatch):
+    monkeypatch.setattr(backends, "auto_backend", lambda: ("cpu", "torch sees no CUDA GPU"))
+    cfg = Grow(preset="paper").resolved()
+    assert cfg.backend == "cpu" and cfg.terrain == "mixed"
+    first = Grow(preset="paper").preset_notes()[0]
+    assert first.startswith("note: --preset paper: torch sees no CUDA GPU, so the physics runs on the CPU backend")
+    # given values win, and leave nothing to note
+    given = Grow(preset="paper", backend="cpu", terrain="flat", seconds=60.0, envs=8)
+    assert (given.resolved().backend, given.resolved().terrain, given.resolved().steps) == ("cpu", "flat", None)
+    assert given.preset_notes() == []
+    assert Grow(preset="paper", backend="warp").resolved().backend == "warp"  # asked for: require_backend checks it
+    cli.check_options(Grow(preset="paper"))  # no "no budget" error: the paper's steps are the budget
+
+
+def test_auto_backend_names_why_not(monkeypatch):
+    name, why = backends.auto_backend()
+    assert (name, why is None) in (("warp", True), ("cpu", False))
+    monkeypatch.setattr(backends.importlib.util, "find_spec", lambda module: None)
+    assert backends.auto_backend() == ("cpu", "MuJoCo Warp is not installed (mujoco-warp and warp-lang; "
+                                              "pip install -e '.[gpu]')")
+
+
+def test_budgets_and_help_say_the_papers_values(capsys):
+    assert set(PAPER_ITERATIONS) == {name.split("_")[0] for name in ROBOT_NAMES}
+    assert preset_budget("cpu", "t1_29dof") == {"seconds": CPU_SECONDS}
+    assert PRESETS["paper"]["backend"] == "auto" and PRESETS["paper"]["terrain"] == "mixed"
+    assert cli.main(["grow", "--preset", "paper", "--help"]) == 0
+    text = " ".join(line.strip("│ ") for line in capsys.readouterr().out.splitlines())
+    for words in ("paper: fastsac", "paper: 4096", "paper: auto", "paper: mixed", "G1 50,000", "T1 and K1 100,000",
+                  "1 rad action cap", "The paper preset, whole"):
+        assert words in text, words
+
+
+def test_iterations_match_the_papers_robot_table(assets):
+    tex = assets / "paper" / "gaitspan.tex"
+    if not tex.is_file():
+        pytest.skip(f"no paper source at {tex}")
+    table = tex.read_text().split(r"\label{tab:robot_specific}", 1)[1].split(r"\end{tabular}", 1)[0]
+    robots = re.search(r"\\textbf\{Term\}(.*?)\\\\", table, re.S).group(1)
+    families = [m.lower() for m in re.findall(r"(T1|K1|G1)", robots)]
+    counts = re.search(r"Training iterations\s*&(.*?)\\\\", table, re.S).group(1).split("&")
+    paper = {f: int(float(c.strip().rstrip("K")) * 1000) for f, c in zip(families, counts)}
+    assert paper == PAPER_ITERATIONS
