@@ -9,7 +9,14 @@ import sys
 
 import pytest
 
-from gaitspan.run_folder import LOCK_NAME, RunFolderError, claimed_run_folder, ensure_writable
+from gaitspan.errors import GaitSpanError
+from gaitspan.run_folder import (
+    LOCK_NAME,
+    RunFolderError,
+    claimed_run_folder,
+    discarded_when_refused,
+    ensure_writable,
+)
 
 
 def _checksums(folder):
@@ -75,3 +82,37 @@ def test_an_unwritable_folder_is_one_clear_error():
     with pytest.raises(RunFolderError, match=r"cannot write to /proc/x"):
         with claimed_run_folder("/proc/x", resume=False, overwrite=False):
             pass
+
+
+def test_a_refused_command_takes_back_the_folders_it_made(tmp_path):
+    """Bad input found after the folder was made (a seed that does not load) removes the new folders, parents
+    included; a folder holding a file the command did not spare, an older folder, or another error keeps them."""
+    out = tmp_path / "new" / "run"
+    with pytest.raises(GaitSpanError):
+        with discarded_when_refused(out), claimed_run_folder(out, resume=False, overwrite=False):
+            assert (out / LOCK_NAME).exists()
+            raise GaitSpanError("the seed does not load")
+    assert sorted(tmp_path.iterdir()) == []
+    with pytest.raises(GaitSpanError):  # a report's extracted seed is spared, so its folder still goes
+        with discarded_when_refused(out, spare=("*seed.onnx",)):
+            ensure_writable(out)
+            (out / "seed.onnx").write_bytes(b"x")
+            raise GaitSpanError("refused")
+    assert sorted(tmp_path.iterdir()) == []
+    with pytest.raises(GaitSpanError):  # a file written by the run keeps the folder (and so its parent)
+        with discarded_when_refused(out):
+            ensure_writable(out)
+            (out / "last.pt").write_bytes(b"work")
+            raise GaitSpanError("late")
+    assert (out / "last.pt").exists()
+    older = tmp_path / "older"
+    older.mkdir()
+    with pytest.raises(GaitSpanError):  # a folder that was there before is never removed
+        with discarded_when_refused(older):
+            raise GaitSpanError("refused")
+    assert older.is_dir()
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C keeps what exists
+        with discarded_when_refused(tmp_path / "kept"):
+            ensure_writable(tmp_path / "kept")
+            raise KeyboardInterrupt
+    assert (tmp_path / "kept").is_dir()

@@ -2,7 +2,7 @@
 
     python notes/probes/action_box_use.py POLICY [POLICY ...] [--speeds 0.5 2.0] [--seconds 4]
 Prints, per policy and speed, the largest |raw action| over steps and envs (raw units; x action_scale = rad),
-the share of (step, joint) entries beyond the cap, and the joints with the largest demand beside the
+the share of steps and of (step, joint) entries at the cap, and the joints with the largest demand beside the
 joint-limit-aware bound Holosoma uses (max |limit - default| / scale, uncapped). A grown policy clips its own
 output to the env's box, so "at the cap" (within 1e-3 of it) counts the entries the cap holds back.
 """

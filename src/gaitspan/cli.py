@@ -98,12 +98,16 @@ class Eval:
 
     def run(self) -> int:
         from gaitspan.eval.evaluate import run_eval
-        from gaitspan.policies.loading import parse_policy_args
+        from gaitspan.policies.loading import check_policy_files, parse_policy_args
+        from gaitspan.run_folder import discarded_when_refused, ensure_writable
 
         policies = parse_policy_args(self.policy)
-        out = results_dir("eval", self.out, policies, "metrics.json", self.overwrite)
-        run_eval(policies, self.sweep, out, _command_line(), sim2sim=self.sim2sim, terrains=self.terrains,
-                 ramp_to=self.ramp_to if self.ramp else None, progress=self.progress)
+        check_policy_files(policies)  # an unreadable file: refused before any folder or env is made
+        path = results_path("eval", self.out, policies, "metrics.json", self.overwrite)
+        with discarded_when_refused(path):  # a policy refused by the env leaves no empty results folder
+            out = ensure_writable(path)  # before the sweep, so no work is lost to an unwritable folder
+            run_eval(policies, self.sweep, out, _command_line(), sim2sim=self.sim2sim, terrains=self.terrains,
+                     ramp_to=self.ramp_to if self.ramp else None, progress=self.progress)
         return 0
 
 
@@ -134,15 +138,19 @@ class Report:
     def run(self) -> int:
         from gaitspan.eval.report import write_report
         from gaitspan.eval.terrain import parse_terrain
-        from gaitspan.policies.loading import parse_policy_args
+        from gaitspan.policies.loading import check_policy_files, parse_policy_args
+        from gaitspan.run_folder import discarded_when_refused, ensure_writable
 
         cfg = self.report.profiled()
         for t in cfg.terrains:
             parse_terrain(t)  # fail before any rollout
         policies = parse_policy_args(self.policy)
-        out = results_dir("report", self.out, policies, "report.html", self.overwrite)
-        page = write_report(policies, cfg, out, _command_line(), keep_pdf=self.keep_pdf,
-                            progress=self.progress)  # prints its plan and rough cost first (gaitspan.eval.plan)
+        check_policy_files(policies)
+        path = results_path("report", self.out, policies, "report.html", self.overwrite)
+        with discarded_when_refused(path, spare=("*seed.onnx", "*seed.pt")):  # the seeds it extracts first
+            out = ensure_writable(path)
+            page = write_report(policies, cfg, out, _command_line(), keep_pdf=self.keep_pdf,
+                                progress=self.progress)  # prints its plan and rough cost first (gaitspan.eval.plan)
         print(f"wrote {page}")
         return 0
 
@@ -182,11 +190,12 @@ class Play:
         from gaitspan.eval.ramp import RampConfig, parse_ramp
         from gaitspan.eval.terrain import parse_terrain
         from gaitspan.eval.video import VideoConfig, record_ramp, write_mp4
-        from gaitspan.policies.loading import load_policy, parse_policy_args
+        from gaitspan.policies.loading import check_policy_files, load_policy, parse_policy_args
 
         start, end = parse_ramp(self.speed_ramp)
         terrain = parse_terrain(self.terrain)
-        (_, path), = parse_policy_args([self.policy])
+        (_, path), = policies = parse_policy_args([self.policy])
+        check_policy_files(policies)
         cfg = RampConfig(robot=self.robot, start_speed=start, end_speed=end, seconds=self.seconds,
                          randomization=self.randomization, nthread=self.threads, seed=self.seed)
         video = VideoConfig(width=self.width - self.width % 2, height=self.height - self.height % 2, fps=self.fps)
@@ -274,16 +283,21 @@ SUBCOMMANDS = {
 
 
 def results_dir(kind: str, out: Path | None, policies: list[tuple[str, Path]], marker: str, overwrite: bool) -> Path:
+    """`results_path`, created and checked writable (before any work)."""
+    from gaitspan.run_folder import ensure_writable
+
+    return ensure_writable(results_path(kind, out, policies, marker, overwrite))
+
+
+def results_path(kind: str, out: Path | None, policies: list[tuple[str, Path]], marker: str, overwrite: bool) -> Path:
     """``out``, unless it holds earlier results (``marker``) and ``overwrite`` is off; by default a new folder
     ``{kind}-DATE-TIME`` next to the first policy, unless that would put it into a git work tree unignored (a zoo
     policy, any file of the repository outside runs/), the policy is an asset, or its folder is not writable:
-    then under ``out/`` (git-ignored here). The folder is created and checked writable before any work."""
-    from gaitspan.run_folder import ensure_writable
-
+    then under ``out/`` (git-ignored here)."""
     if out is not None:
         if (out / marker).exists() and not overwrite:
             raise UsageError(f"{out} already holds {marker}: pass --overwrite to replace it, or another --out")
-        return ensure_writable(out)  # before the sweep, so no work is lost to an unwritable folder
+        return out
     first = Path(policies[0][1]).absolute()
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     beside = (os.access(first.parent, os.W_OK) and not _is_asset(first) and not _is_tracked(first)
@@ -293,7 +307,7 @@ def results_dir(kind: str, out: Path | None, policies: list[tuple[str, Path]], m
     while path.exists():
         n += 1
         path = parent / f"{kind}-{stamp}-{n}"
-    return ensure_writable(path)
+    return path
 
 
 def _is_tracked(path: Path) -> bool:
@@ -441,8 +455,29 @@ def check_options(cmd) -> None:
 # ----------------------------------------------------------------------------- entry point
 
 
-def _usage_error_line(text: str) -> str:
-    """tyro's usage error, printed as a box over several lines, as one line."""
+def _suggestions(text: str, subcommand: str | None) -> list[str]:
+    """The flags of tyro's "Perhaps you meant:" list that belong to ``subcommand`` (tyro lists every command's
+    look-alikes, each with its help and "in gaitspan CMD --help"); all of them where no command is named."""
+    inner = [re.sub(r"^[│ ]?\s?", "", raw.rstrip().removesuffix("│").rstrip()) for raw in text.splitlines()]
+    if "Perhaps you meant:" not in [line.strip() for line in inner]:
+        return []
+    flags: dict[str, set[str]] = {}
+    current = None
+    for line in inner[[line.strip() for line in inner].index("Perhaps you meant:") + 1:]:
+        stripped = line.strip()
+        if stripped and set(stripped) <= {"─"}:
+            break
+        if re.match(r"^\s{2,6}--", line):
+            current = stripped.split()[0].rstrip(",")
+            flags.setdefault(current, set())
+        elif current and (found := re.match(r"in gaitspan ([\w-]+) --help", stripped)):
+            flags[current].add(found.group(1))
+    return [f for f, commands in flags.items() if not commands or subcommand in commands]
+
+
+def _usage_error_line(text: str, subcommand: str | None = None) -> str:
+    """tyro's usage error, printed as a box over several lines, as one line: Python's parse messages in words
+    (not "invalid literal for int() with base 10"), look-alike flags of this subcommand only, and its --help."""
     segments, current = [], []
     for raw in text.splitlines():
         line = raw.strip()
@@ -457,10 +492,21 @@ def _usage_error_line(text: str) -> str:
     segments.append(" ".join(current))
     segments = [s for s in segments if s]
     hint = next((s for s in segments if s.startswith("For full helptext")), "")
-    body = [s for s in segments if s is not hint and not s.startswith("Argument helptext")]
+    body = [s for s in segments if s is not hint and not s.startswith(("Argument helptext", "Perhaps you meant"))]
     message = ". ".join(s.rstrip(".") for s in body) or text.strip().replace("\n", " ")
+    message = re.sub(r"Error parsing (--[\w.-]+): invalid literal for int\(\) with base 10: ('[^']*')",
+                     r"\1: \2 is not a whole number", message)
+    message = re.sub(r"Error parsing (--[\w.-]+): could not convert string to float: ('[^']*')",
+                     r"\1: \2 is not a number", message)
+    suggested = _suggestions(text, subcommand)
+    if suggested:
+        message += f". Perhaps you meant {' or '.join(suggested)}"
     help_cmd = re.search(r"(?:run:?|see)\s+(.+?--help)", hint)
-    return message + (f" (see {help_cmd.group(1)})" if help_cmd else "")
+    if subcommand in SUBCOMMANDS:
+        help_cmd = f"gaitspan {subcommand} --help"
+    elif help_cmd:
+        help_cmd = help_cmd.group(1)
+    return message + (f" (see {help_cmd})" if help_cmd else "")
 
 
 def one_line(text: str) -> str:
@@ -479,7 +525,9 @@ def parse(argv: list[str] | None):
             )
     except SystemExit as exit_:
         if exit_.code not in (0, None):
-            print(f"error: {_usage_error_line(captured.getvalue())}", file=sys.stderr)
+            args = sys.argv[1:] if argv is None else argv
+            sub = next((a for a in args if not a.startswith("-")), None)
+            print(f"error: {_usage_error_line(captured.getvalue(), sub)}", file=sys.stderr)
             raise SystemExit(2) from None
         raise
     sys.stderr.write(captured.getvalue())  # warnings of a successful parse, if any
@@ -487,6 +535,21 @@ def parse(argv: list[str] | None):
 
 
 TRAINING_COMMANDS = (Grow, TrainSeed, Compare)
+
+
+def check_seed_first(cmd) -> None:
+    """A training command's seed, read as data before its run folder or env is made: an unreadable
+    --seed-policy, or a robot without a released seed, is refused in a second (compare checks its own)."""
+    if not isinstance(cmd, Grow):
+        return
+    from gaitspan.policies.loading import check_policy_files
+
+    if cmd.seed_policy is not None:
+        check_policy_files([("seed", Path(cmd.seed_policy))])
+    else:
+        from gaitspan.train.grow import released_seed
+
+        released_seed(cmd.robot)  # NoSeedError names --seed-policy and train-seed
 
 
 def run_command(cmd) -> int:
@@ -498,11 +561,13 @@ def run_command(cmd) -> int:
         torch.set_num_threads(cmd.torch_threads)
     if not isinstance(cmd, TRAINING_COMMANDS) or int(os.environ.get("RANK", "0")) != 0:
         return int(cmd.run() or 0)
-    from gaitspan.run_folder import claimed_run_folder
+    from gaitspan.run_folder import claimed_run_folder, discarded_when_refused
 
+    check_seed_first(cmd)
     checkpoints = ("compare.json", "*/last.pt") if isinstance(cmd, Compare) else ("last.pt",)
-    with claimed_run_folder(cmd.out, resume=cmd.resume, overwrite=cmd.overwrite, checkpoints=checkpoints,
-                            lock=not isinstance(cmd, Compare)):  # compare locks each method's folder
+    with discarded_when_refused(cmd.out), claimed_run_folder(  # a seed refused at start leaves no empty run folder
+            cmd.out, resume=cmd.resume, overwrite=cmd.overwrite, checkpoints=checkpoints,
+            lock=not isinstance(cmd, Compare)):  # compare locks each method's folder
         return int(cmd.run() or 0)
 
 

@@ -8,7 +8,9 @@ A training command (grow, train-seed, compare) claims its ``--out`` for the whol
 * a lock file (``.gaitspan.lock``, holding the PID) refuses a second process on the same folder; a lock
   left by a process that no longer runs is taken over.
 
-Every refusal is a `RunFolderError` (one line, exit code 2) raised before the folder is touched.
+Every refusal is a `RunFolderError` (one line, exit code 2) raised before the folder is touched. Bad input found
+only after a command made its folder (a seed that does not load, a robot without a seed) takes the folder back
+with it (`discarded_when_refused`), so a refused command leaves nothing behind.
 """
 
 from __future__ import annotations
@@ -46,6 +48,34 @@ def ensure_writable(folder: Path) -> Path:
     except OSError as err:
         raise RunFolderError(f"cannot write to {folder}: {err.strerror or err}; pass another --out") from None
     return folder
+
+
+def new_folders(folder: Path) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, deepest first: what creating it would make."""
+    made, path = [], Path(folder).absolute()
+    while not path.exists() and path != path.parent:
+        made.append(path)
+        path = path.parent
+    return made
+
+
+@contextlib.contextmanager
+def discarded_when_refused(folder: Path, spare: Sequence[str] = ()) -> Iterator[None]:
+    """``with discarded_when_refused(out):`` when the body raises a GaitSpanError (bad input found after ``out``
+    was made), remove the folders this command created for ``out``, each only while it holds nothing but names
+    matching ``spare`` (globs: what the command wrote before any work, e.g. a report's extracted seed): a file
+    written by a run, or anything that was there before, keeps its folder."""
+    made = new_folders(folder)
+    try:
+        yield
+    except GaitSpanError:
+        for path in made:  # deepest first: a parent goes once its new child has gone
+            if not path.is_dir() or any(
+                    p.name != LOCK_NAME and not p.name.startswith(".write-test-") and not any(p.match(g) for g in spare)
+                    for p in path.iterdir()):
+                break
+            shutil.rmtree(path)
+        raise
 
 
 def run_marker(folder: Path) -> str | None:

@@ -152,8 +152,31 @@ def test_usage_error_box_becomes_one_line():
 │ ───────────────────────────────────────────────────────────────── │
 │ For full helptext, see gaitspan --help                            │
 ╰───────────────────────────────────────────────────────────────────╯"""
-    assert cli._usage_error_line(box) == ("Error parsing --envs: invalid literal for int() with base 10: 'x' "
-                                          "(see gaitspan --help)")
+    assert cli._usage_error_line(box) == "--envs: 'x' is not a whole number (see gaitspan --help)"
+    assert cli._usage_error_line(box, "eval") == "--envs: 'x' is not a whole number (see gaitspan eval --help)"
+    # tyro lists every command's look-alike flags with their help: only this command's flag names are kept
+    meant = """╭─ Unrecognized options ───────────────────────────────────────────────────────╮
+│ Unrecognized options: --speed, 0.5                                           │
+│ ──────────────────────────────────────────────────────────────────────────── │
+│ Perhaps you meant:                                                           │
+│     --seed INT                                                               │
+│         RNG seed of the envs (randomisation, resets). (default: 0)           │
+│         in gaitspan eval --help                                              │
+│         RNG seed of the env and the learner (fixes a CPU run). (default: 0)  │
+│         in gaitspan grow --help                                              │
+│     [...]                                                                    │
+│     --speeds [FLOAT [FLOAT ...]]                                             │
+│         Commanded forward speeds [m/s]. (default: 0.5 1.0 1.5 2.0)           │
+│         in gaitspan eval --help                                              │
+│     --max-speed FLOAT                                                        │
+│         Top commanded forward speed (m/s). (default: 2.2)                    │
+│         in gaitspan grow --help                                              │
+│ ──────────────────────────────────────────────────────────────────────────── │
+│ For full helptext, run gaitspan --help                                       │
+╰──────────────────────────────────────────────────────────────────────────────╯"""
+    assert cli._usage_error_line(meant, "eval") == ("Unrecognized options: --speed, 0.5. Perhaps you meant --seed or "
+                                                    "--speeds (see gaitspan eval --help)")
+    assert cli._usage_error_line(meant, "grow").endswith("Perhaps you meant --seed or --max-speed (see gaitspan grow --help)")
 
 
 def test_help_is_printed_and_exits_0(capsys):

@@ -24,7 +24,9 @@ CASES = [
     ("grow-text-onnx", ["grow", "--seed-policy", "{text}", *QUICK, "--out", "{tmp}"], "text.onnx"),
     ("export-text-onnx", ["export", "--policy", "{text}", "--out", "{tmp}/x.onnx"], "text.onnx"),
     ("unknown-robot", ["eval", "--policy", "{seed}", "--robot", "g2_7dof"], "g1_29dof"),
-    ("not-a-number", ["eval", "--policy", "{seed}", "--envs", "many"], "--envs"),
+    ("not-a-number", ["eval", "--policy", "{seed}", "--envs", "many"], "--envs: 'many' is not a whole number"),
+    ("misspelled-option", ["eval", "--policy", "{seed}", "--speed", "0.5"],
+     "Perhaps you meant --seed or --speeds (see gaitspan eval --help)"),
     ("unknown-sim", ["report", "--policy", "{seed}", "--sim2sim", "bullet"], "official"),
     ("no-command", [], "eval"),
     ("eval-speed-nan", ["eval", "--policy", "{seed}", "--speeds", "nan"], "--speeds"),
@@ -150,6 +152,7 @@ def test_an_unreadable_file_is_one_line_naming_it(argv, fragments, tmp_path, g1_
     args = [names[a[1:a.index("}")]] + a[a.index("}") + 1:] if a.startswith("{") else a for a in argv]
     if args[0] == "eval":
         args += ["--out", str(tmp_path / "e")]
+    before = set(tmp_path.iterdir())
     done = run_gaitspan(*args, cwd=tmp_path)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2, done.stderr
@@ -161,3 +164,4 @@ def test_an_unreadable_file_is_one_line_naming_it(argv, fragments, tmp_path, g1_
         assert internal not in lines[0], lines[0]
     assert "not found" not in lines[0]  # every file here exists: a folder is a folder, not a missing file
     assert (resume / "last.pt").read_bytes() == files["truncated.pt"].read_bytes()  # a refused resume changes nothing
+    assert set(tmp_path.iterdir()) == before  # no results or run folder is left behind (eval's e/, grow's g/)

@@ -14,7 +14,7 @@ from gaitspan.errors import GaitSpanError, input_file_problem
 from gaitspan.policies.seed import JointMismatchError, ObservationSizeError, SeedPolicy
 from gaitspan.safe_io import PolicyLoadError, UnreadableFileError, load_plain
 
-__all__ = ["PolicyLoadError", "load_policy", "parse_policy_args"]
+__all__ = ["PolicyLoadError", "check_policy_files", "load_policy", "parse_policy_args"]
 
 # Keys a grown policy must carry besides its seed ('seed_onnx' or 'seed_checkpoint'), and in its actor_config.
 GAITSPAN_KEYS = ("actor_config", "actor_state_dict", "bounds")
@@ -37,6 +37,21 @@ def parse_policy_args(args: tuple[str, ...] | list[str]) -> list[tuple[str, Path
     if len(set(names)) != len(names):
         raise PolicyLoadError(f"policy names must be unique, got {names}: use NAME=PATH")
     return out
+
+
+def check_policy_files(policies: list[tuple[str, Path]]) -> None:
+    """Read each policy file once as data, with no env built: a corrupt, truncated or foreign file (or a .pt of
+    the wrong kind) is refused in a second, before a results folder is made or a robot model compiled."""
+    from gaitspan.policies.onnx_mlp import read_onnx_mlp
+
+    for _, path in policies:
+        path = Path(path)
+        if path.suffix == ".onnx":
+            read_onnx_mlp(path)
+        elif path.suffix in (".pt", ".pth"):
+            _read_checkpoint(path)
+        else:
+            raise PolicyLoadError(f"{path}: unknown policy format (expected .onnx or a GaitSpan .pt checkpoint)")
 
 
 def _read_checkpoint(path: Path) -> dict:
