@@ -38,9 +38,8 @@ def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray
         actor = GaitSpanActor(load_seed(None, loco), loco.layout, loco.num_obs, loco.num_actions, actor_cfg)
         env = SeedWaveEnv(loco, actor)
         hook = GrowthObjective(actor, cfg.anchor, loco)
-        actor.auxiliary_loss = hook.coefficient_anchor
         runner = runner_cls(env, agent_cfg, RunConfig(steps=steps, seed=cfg.seed, progress_bar=False), cfg.out,
-                            actor=actor, hook=hook)
+                            actor=actor, hook=hook, auxiliary_loss=hook.coefficient_anchor)
         agent = runner.agent
         captured: dict[str, torch.Tensor] = {}
         sa_contributions = hook.sa_contributions

@@ -10,7 +10,8 @@ from gaitspan.config.eval import SweepConfig
 from gaitspan.config.rewards import HSlipConfig, TaskRewardConfig
 from gaitspan.eval.sweep import sweep_env
 from gaitspan.policies.loading import load_policy
-from gaitspan.rewards.task import compute_reward
+from gaitspan.rewards.manager import RewardManager
+from gaitspan.rewards.task import reward_terms
 
 p = argparse.ArgumentParser()
 p.add_argument("policy")
@@ -25,6 +26,7 @@ cfg = SweepConfig(robot="g1_29dof", speeds=tuple(args.speeds), envs_per_speed=ar
 env = sweep_env(cfg)
 env.cfg.rewards = TaskRewardConfig(hslip=HSlipConfig(), lin_vel_sigma_speed_ref=args.relative_sigma,
                                    feet_phase_seed_gated=True)
+env.rewards = RewardManager(reward_terms(env.cfg.rewards), env.dt, env.num_envs, env.device)
 policy = load_policy(args.policy, env)
 command = torch.zeros(env.num_envs, 3)
 command[:, 0] = torch.tensor(args.speeds).repeat_interleave(args.envs)
@@ -35,9 +37,10 @@ with torch.no_grad():
     for _ in range(steps):
         obs, _, _, done, info = env.step(policy(obs))
 e = args.envs
-names = sorted(env.episode_sums)
+sums = env.rewards.sums.sums
+names = sorted(sums)
 print("per-second reward by term (envs that fell restart their sums)")
 print(f"{'term':>22} " + " ".join(f"{v:>8.2f}" for v in args.speeds))
 for name in names:
-    buf = env.episode_sums[name] / (env.episode_step.float().clamp(min=1) * env.dt)
+    buf = sums[name] / (env.episode_step.float().clamp(min=1) * env.dt)
     print(f"{name:>22} " + " ".join(f"{float(buf[i*e:(i+1)*e].mean()):8.3f}" for i in range(len(args.speeds))))

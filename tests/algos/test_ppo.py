@@ -169,8 +169,8 @@ def test_auxiliary_loss_gets_both_observations_and_acts_on_the_actor():
             seen.append((obs_norm.shape, obs_raw.shape))
             return 100.0 * (actor.gain - 3.0).square()
 
-    actor.auxiliary_loss = PullGainToThree()
-    agent = PPO.from_env(env, tiny_cfg(num_steps_per_env=8, schedule="fixed", learning_rate=1e-2), actor)
+    agent = PPO.from_env(env, tiny_cfg(num_steps_per_env=8, schedule="fixed", learning_rate=1e-2), actor,
+                         auxiliary_loss=PullGainToThree())
     collect(agent, env)
     metrics = agent.update()
     assert seen and all(shape == (16 * 8 // 4, env.num_obs) for pair in seen for shape in pair)
@@ -214,7 +214,7 @@ def test_resume_continues_and_matches_an_uninterrupted_two_call_run_exactly(tmp_
     resumed = OnPolicyRunner(env, cfg, run_cfg(steps=192, seed=3, resume=True), tmp_path / "a", hook=hook)
     assert resumed.global_step == 96 and hook.calls == 96
     iterations = []
-    resumed.on_iteration.append(lambda runner: iterations.append(runner.iteration))
+    resumed.callbacks.append(lambda runner: iterations.append(runner.iteration))
     assert resumed.learn().global_step == 192 and env.total_steps == 192 and hook.calls == 192
     assert iterations == [5, 6, 7, 8]
 

@@ -9,28 +9,34 @@ from gaitspan.rewards.anchor import (
     AnchorConfig,
     AnchorInputs,
     PhasePrototypes,
-    as_reward_terms,
     coefficient_anchor,
     coefficient_weight,
     cosine_similarity,
     phase_bin,
     residual_compactness,
+    sa_reward_terms,
     seed_anchor,
-    self_anchored_loss,
     self_similarity_features,
     temporal_consistency,
 )
-from gaitspan.rewards.hslip import dynamic_gate
+from gaitspan.rewards.manager import RewardManager, dynamic_gate, regime_gates
 
 BETA = torch.tensor([1.0, 0.25, 0.10, 0.05])
 
 
 def test_seed_anchor_zero_on_the_seed_and_gated():
     a_seed = torch.tensor([[0.3, -0.2, 0.1]] * 3)
-    assert torch.equal(seed_anchor(a_seed, a_seed, torch.ones(3)), torch.zeros(3))
+    assert torch.equal(seed_anchor(a_seed, a_seed), torch.zeros(3))
     a = a_seed + torch.tensor([0.1, 0.0, -0.2])  # ||a - a_seed||^2 = 0.05
-    g_seed = torch.tensor([1.0, 0.5, 0.0])
-    assert torch.allclose(seed_anchor(a, a_seed, g_seed), torch.tensor([0.05, 0.025, 0.0]))
+    assert torch.allclose(seed_anchor(a, a_seed), torch.full((3,), 0.05))
+    # As a reward term it is gated by g_seed = 1 - g_dyn: -w dt g_seed ||a - a_seed||^2.
+    x = AnchorInputs(actions=a, seed_actions=a_seed, residual=a, last_actions=a, last_seed_actions=a_seed,
+                     alpha=torch.zeros(3, 1), g_dyn=torch.tensor([0.0, 0.5, 1.0]))
+    cfg = AnchorConfig(residual=0.0, self_similarity=0.0, temporal=0.0)
+    manager = RewardManager(sa_reward_terms(cfg, PhasePrototypes(4, 1)), dt=0.02, num_envs=3)
+    _, terms = manager.compute(x, regime_gates(x.g_dyn))
+    expected = -cfg.seed_anchor * 0.02 * torch.tensor([0.05, 0.025, 0.0])
+    assert torch.allclose(terms["sa_seed_anchor"], expected)
 
 
 def test_seed_gate_is_one_minus_dynamic_gate():
@@ -133,33 +139,45 @@ def _inputs(n: int = 3, d: int = 4) -> AnchorInputs:
     )
 
 
-def test_self_anchored_loss_sums_weighted_parts():
+def _sa(x: AnchorInputs, cfg: AnchorConfig, protos: PhasePrototypes | None = None, dt: float = 0.02):
+    protos = protos if protos is not None else PhasePrototypes(cfg.num_phase_bins, 5, cfg.prototype_momentum)
+    return RewardManager(sa_reward_terms(cfg, protos), dt, num_envs=x.actions.shape[0]).compute(x, regime_gates(x.g_dyn))
+
+
+def test_sa_terms_are_negative_dt_weighted_and_sum_to_the_total():
     x, cfg = _inputs(), AnchorConfig(lambda_sa=2.0)
     protos = PhasePrototypes(cfg.num_phase_bins, 5, cfg.prototype_momentum)
     protos.update(x.features + 1.0, x.phase)
-    total, terms = self_anchored_loss(x, cfg, protos)
-    assert set(terms) == {"seed_anchor", "residual", "self_similarity", "temporal", "coefficient"}
+    total, terms = _sa(x, cfg, protos)
+    assert set(terms) == {"sa_seed_anchor", "sa_residual", "sa_self_similarity", "sa_temporal"}
     assert torch.allclose(total, sum(terms.values()))
-    assert torch.allclose(terms["residual"], 2.0 * cfg.residual * residual_compactness(x.residual))
-    assert torch.allclose(terms["self_similarity"], torch.full((3,), 2.0 * cfg.self_similarity * 5.0))
-    assert terms["seed_anchor"][2] == 0.0  # g_seed = 0 at full dynamic gate
+    assert torch.allclose(terms["sa_residual"], -0.02 * 2.0 * cfg.residual * residual_compactness(x.residual))
+    # every feature is 1 away from its bin's prototype: ||f - fbar||^2 = 5
+    assert torch.allclose(terms["sa_self_similarity"], torch.full((3,), -0.02 * 2.0 * cfg.self_similarity * 5.0))
+    assert terms["sa_seed_anchor"][2] == 0.0  # g_seed = 0 at full dynamic gate
+    assert all(bool((value <= 0).all()) for value in terms.values())  # penalties
 
 
 def test_switched_off_terms_are_skipped():
     x = _inputs()
-    cfg = AnchorConfig(self_similarity=0.0, temporal=0.0)
-    _, terms = self_anchored_loss(x, cfg)  # no prototypes needed when self-similarity is off
-    assert set(terms) == {"seed_anchor", "residual", "coefficient"}
-    with pytest.raises(ValueError):
-        self_anchored_loss(x, AnchorConfig())
+    _, terms = _sa(x, AnchorConfig(self_similarity=0.0, temporal=0.0))
+    assert set(terms) == {"sa_seed_anchor", "sa_residual"}
+    _, none = _sa(x, AnchorConfig(lambda_sa=0.0))
+    assert none == {}
 
 
-def test_actions_get_gradients_and_reward_terms_are_negative_dt_scaled():
+def test_a_term_is_switched_off_by_name():
+    x, cfg = _inputs(), AnchorConfig()
+    manager = RewardManager(sa_reward_terms(cfg, PhasePrototypes(16, 5)), 0.02, 3, disabled=("sa_temporal",))
+    assert "sa_temporal" not in manager.terms and "sa_residual" in manager.terms
+    with pytest.raises(KeyError, match="no reward term named sa_tempo"):
+        RewardManager(sa_reward_terms(cfg, PhasePrototypes(16, 5)), 0.02, 3, disabled=("sa_tempo",))
+
+
+def test_sa_terms_are_differentiable_in_the_actions():
     x = _inputs()
     x.actions.requires_grad_(True)
-    total, terms = self_anchored_loss(x, AnchorConfig(self_similarity=0.0))
+    manager = RewardManager(sa_reward_terms(AnchorConfig(self_similarity=0.0), PhasePrototypes(16, 5)), 0.02, 3)
+    total = sum(manager.contributions(x, regime_gates(x.g_dyn)).values())
     total.sum().backward()
     assert x.actions.grad is not None and x.actions.grad.abs().sum() > 0
-    rewards = as_reward_terms(terms, dt=0.02)
-    assert set(rewards) == {f"sa_{k}" for k in terms}
-    assert torch.allclose(rewards["sa_residual"], -0.02 * terms["residual"].detach())

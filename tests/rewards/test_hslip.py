@@ -10,16 +10,15 @@ from gaitspan.rewards.hslip import (
     compression,
     dynamic_gate,
     flight,
-    hslip_contributions,
-    hslip_reward,
-    hslip_terms,
+    hslip_reward_terms,
     leg_length_rate,
     rebound,
     stance_slip,
     touchdown,
     tracking_gate,
 )
-from gaitspan.rewards.state import RewardState, leg_lengths
+from gaitspan.rewards.manager import active_terms, regime_gates, weighted_terms
+from gaitspan.rewards.state import LEG_LEVELS, RewardState, leg_lengths
 
 N, D = 2, 4
 
@@ -52,6 +51,17 @@ def test_leg_length_rate_is_a_finite_difference():
     assert torch.allclose(leg_length_rate(now, prev, 0.02), torch.full((1, 3, 2), -1.0))
 
 
+def hslip_parts(s: RewardState, cfg: HSlipConfig) -> dict[str, torch.Tensor]:
+    """lambda_H r^H-SLIP's weighted parts without dt (dt = 1), as the reward manager computes them."""
+    return weighted_terms(active_terms(hslip_reward_terms(cfg)), s, 1.0, regime_gates(dynamic_gate(s.command)))
+
+
+def raw_levels(s: RewardState) -> dict[str, torch.Tensor]:
+    comp, reb = compression(s.leg_rate, s.foot_contact), rebound(s.leg_rate, s.foot_contact)
+    return {**{f"comp_{lv}": comp[:, i] for i, lv in enumerate(LEG_LEVELS)},
+            **{f"reb_{lv}": reb[:, i] for i, lv in enumerate(LEG_LEVELS)}}
+
+
 def _moving_legs(delta: float) -> RewardState:
     """Standing robot whose every virtual leg changed by ``delta`` m since the last step, high-speed command."""
     s = RewardState.standing(N, D)
@@ -61,15 +71,15 @@ def _moving_legs(delta: float) -> RewardState:
 
 def test_state_level_compression_and_rebound():
     dt = 0.02
-    shortening = hslip_terms(_moving_legs(-0.01), HSlipConfig())  # each leg 1 cm shorter: -0.5 m/s
-    lengthening = hslip_terms(_moving_legs(+0.01), HSlipConfig())
+    shortening = raw_levels(_moving_legs(-0.01))  # each leg 1 cm shorter: -0.5 m/s
+    lengthening = raw_levels(_moving_legs(+0.01))
     for level in ("global", "upper", "lower"):
         assert torch.allclose(shortening[f"comp_{level}"], torch.full((N,), 2 * 0.01 / dt))  # both feet
         assert torch.allclose(shortening[f"reb_{level}"], torch.zeros(N))
         assert torch.allclose(lengthening[f"reb_{level}"], torch.full((N,), 2 * 0.01 / dt))
         assert torch.allclose(lengthening[f"comp_{level}"], torch.zeros(N))
     airborne = replace(_moving_legs(-0.01), foot_contact=torch.zeros(N, 2, dtype=torch.bool))
-    assert torch.allclose(hslip_terms(airborne, HSlipConfig())["comp_global"], torch.zeros(N))
+    assert torch.allclose(raw_levels(airborne)["comp_global"], torch.zeros(N))
 
 
 def test_rebound_is_scaled_by_the_tracking_gate():
@@ -77,15 +87,15 @@ def test_rebound_is_scaled_by_the_tracking_gate():
     s = _moving_legs(+0.01)
     err = torch.tensor([0.0, cfg.sigma_track])  # env 1 lags the command by sigma_track
     s = replace(s, base_lin_vel=s.command - torch.stack((err, torch.zeros(N), torch.zeros(N)), dim=-1))
-    raw = hslip_terms(s, cfg)
-    assert torch.allclose(raw["g_track"], torch.tensor([1.0, math.exp(-1.0)]))
-    parts = hslip_contributions(raw, cfg)
-    expected = cfg.global_slip * raw["g_dyn"] * raw["g_track"] * raw["reb_global"]
+    g_track = tracking_gate(s.base_lin_vel, s.command, cfg.sigma_track)
+    assert torch.allclose(g_track, torch.tensor([1.0, math.exp(-1.0)]))
+    parts = hslip_parts(s, cfg)
+    expected = cfg.global_slip * dynamic_gate(s.command) * g_track * raw_levels(s)["reb_global"]
     assert torch.allclose(parts["global_slip_reb"], expected)
     assert parts["global_slip_reb"][1] < parts["global_slip_reb"][0]
     # compression is not gated by tracking
     shortening = replace(s, prev_leg_len=s.leg_lengths() + 0.01)
-    parts_c = hslip_contributions(hslip_terms(shortening, cfg), cfg)
+    parts_c = hslip_parts(shortening, cfg)
     assert torch.allclose(parts_c["global_slip_comp"][0], parts_c["global_slip_comp"][1])
 
 
@@ -161,8 +171,7 @@ def test_dynamic_gate_silences_shaping_at_walking_speed_but_not_slip():
     vel[:, 0, 1] = 0.2  # orthogonal stance slip
     slow = replace(s, command=cmd(0.5), base_lin_vel=cmd(0.5), foot_vel=vel)
     fast = replace(s, command=cmd(2.0), base_lin_vel=cmd(2.0), foot_vel=vel)
-    _, slow_parts, _ = hslip_reward(slow, cfg)
-    _, fast_parts, _ = hslip_reward(fast, cfg)
+    slow_parts, fast_parts = hslip_parts(slow, cfg), hslip_parts(fast, cfg)
     assert torch.all(slow_parts["global_slip_comp"] < 0.01 * fast_parts["global_slip_comp"])
     assert torch.allclose(slow_parts["stance_slip"], torch.full((N,), cfg.stance_slip * 0.2))
     assert torch.allclose(fast_parts["stance_slip"], slow_parts["stance_slip"])
@@ -170,25 +179,23 @@ def test_dynamic_gate_silences_shaping_at_walking_speed_but_not_slip():
 
 def test_level_switches_for_the_ablation():
     s = _moving_legs(-0.01)
-    full = hslip_terms(s, HSlipConfig())
-    single = hslip_terms(s, HSlipConfig.single_level())
-    double = hslip_terms(s, HSlipConfig.double_level())
-    assert {"comp_global", "comp_upper", "comp_lower"} <= set(full)
-    assert "comp_global" in single and "comp_upper" not in single and "comp_lower" not in single
-    assert "comp_global" not in double and {"comp_upper", "comp_lower"} <= set(double)
-    parts = hslip_contributions(single, HSlipConfig.single_level())
-    assert not any(name.startswith(("slip_up", "slip_low")) for name in parts)
+    full = hslip_parts(s, HSlipConfig())
+    single = hslip_parts(s, HSlipConfig.single_level())
+    double = hslip_parts(s, HSlipConfig.double_level())
+    assert {"global_slip_comp", "slip_up_comp", "slip_low_comp"} <= set(full)
+    assert not any(name.startswith(("slip_up", "slip_low")) for name in single) and "global_slip_comp" in single
+    assert not any(name.startswith("global_slip") for name in double) and {"slip_up_comp", "slip_low_comp"} <= set(double)
 
 
 def test_hslip_reward_parts_sum_and_lambda_scales():
     s = replace(_moving_legs(+0.01), foot_contact=torch.tensor([[True, False]] * N))
     s = replace(s, last_foot_contact=torch.zeros(N, 2, dtype=torch.bool))
     cfg = HSlipConfig()
-    total, parts, raw = hslip_reward(s, cfg)
-    assert torch.allclose(total, sum(parts.values()))
-    assert torch.all(raw["touchdown"] > 0)
-    doubled, _, _ = hslip_reward(s, replace(cfg, lambda_hslip=2.0))
+    parts = hslip_parts(s, cfg)
+    total = sum(parts.values())
+    assert torch.all(parts["touchdown"] > 0)
+    doubled = sum(hslip_parts(s, replace(cfg, lambda_hslip=2.0)).values())
     assert torch.allclose(doubled, 2 * total)
     # the table's single level weight splits into compression and rebound weights
-    half_reb, parts_half, _ = hslip_reward(s, replace(cfg, reb_share=0.5))
+    parts_half = hslip_parts(s, replace(cfg, reb_share=0.5))
     assert torch.allclose(parts_half["global_slip_reb"], 0.5 * parts["global_slip_reb"])

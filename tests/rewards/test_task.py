@@ -6,10 +6,9 @@ from dataclasses import replace
 import pytest
 import torch
 
-from gaitspan.rewards.hslip import HSlipConfig
+from gaitspan.rewards.manager import dynamic_gate
 from gaitspan.rewards.state import RewardState, yaw_from_quat
 from gaitspan.rewards.task import (
-    TASK_TERMS,
     TaskRewardConfig,
     alive,
     compute_reward,
@@ -25,6 +24,7 @@ from gaitspan.rewards.task import (
     penalty_feet_orientation,
     penalty_orientation,
     penalty_original_pose,
+    reward_terms,
     tracking_ang_vel,
     tracking_lin_vel,
 )
@@ -176,10 +176,12 @@ def _busy_state() -> RewardState:
 def test_compute_reward_sums_w_dt_r_over_the_table():
     s, cfg = _busy_state(), TaskRewardConfig.walking()
     reward, terms = compute_reward(s, cfg)
-    assert set(terms) == set(TASK_TERMS)
+    table = {name: term for name, term in reward_terms(cfg).items() if term.weight != 0.0}
+    assert set(terms) == set(table) == {name for name in reward_terms(cfg) if name != "flight_time"}
     expected = torch.zeros(N)
-    for name, term in TASK_TERMS.items():
-        r = term(s, cfg)
+    for name, term in table.items():
+        assert term.gate == "always" and term.weight == getattr(cfg, name)
+        r = term.func(s, **term.params)
         assert torch.allclose(terms[name], getattr(cfg, name) * s.dt * r)
         expected += getattr(cfg, name) * s.dt * r
         assert torch.any(r != 0), name  # the busy state exercises every term
@@ -194,7 +196,7 @@ def test_table_weights():
     assert (cfg.ang_vel_pitch, cfg.orientation, cfg.base_height, cfg.original_pose) == (-0.3, -0.1, -1.0, -0.05)
     assert (cfg.action_rate, cfg.close_feet, cfg.feet_orientation, cfg.ankle_roll_action) == (-0.2, -1.0, -0.5, -0.1)
     h = cfg.hslip
-    assert (h.flight_time, h.global_slip, h.slip_up, h.slip_low) == (3.6, 4.8, 3.6, 3.6)
+    assert (cfg.flight_time, h.global_slip, h.slip_up, h.slip_low) == (3.6, 4.8, 3.6, 3.6)
 
 
 def test_walking_config_has_no_flight_or_slip_terms():
@@ -202,21 +204,31 @@ def test_walking_config_has_no_flight_or_slip_terms():
     s = replace(s, command=torch.tensor([[2.0, 0.0, 0.0]] * N))  # high speed: the H-SLIP gate is open
     walk_reward, walk_terms = compute_reward(s, TaskRewardConfig.walking())
     full_reward, full_terms = compute_reward(s, TaskRewardConfig())
-    hslip_names = set(full_terms) - set(walk_terms)
-    assert {"flight_time", "global_slip_comp", "slip_up_reb", "slip_low_comp", "touchdown"} <= hslip_names
+    growth_names = set(full_terms) - set(walk_terms)
+    assert {"flight_time", "global_slip_comp", "slip_up_reb", "slip_low_comp", "touchdown"} <= growth_names
     assert not any("slip" in name or "flight" in name for name in walk_terms)
     assert full_terms["flight_time"].min() > 0  # airborne for 0.05 s
-    assert torch.allclose(full_reward - walk_reward, sum(full_terms[n] for n in hslip_names))
+    assert torch.allclose(full_reward - walk_reward, sum(full_terms[n] for n in growth_names))
 
 
-def test_hslip_parts_are_dt_scaled_in_compute_reward():
+def test_the_flight_time_row_stays_without_hslip():
+    # The general table's row is not H-SLIP's: "without H-SLIP" (vanilla, gaitwave_only) keeps it, gated as in
+    # the full method, and it pays the same there.
     s = replace(_busy_state(), flight_time=torch.full((N,), 0.05), foot_contact=torch.zeros(N, 2, dtype=torch.bool))
     s = replace(s, command=torch.tensor([[2.0, 0.0, 0.0]] * N))
-    cfg = TaskRewardConfig(hslip=HSlipConfig(flight_time_max=0.1))
-    diag: dict = {}
-    _, terms = compute_reward(s, cfg, diagnostics=diag)
-    expected = s.dt * cfg.hslip.flight_time * diag["g_dyn"] * 0.5
-    assert torch.allclose(terms["flight_time"], expected)
+    _, general = compute_reward(s, TaskRewardConfig.general())
+    _, full = compute_reward(s, TaskRewardConfig())
+    assert not any("slip" in name or name == "touchdown" for name in general)
+    expected = s.dt * 3.6 * dynamic_gate(s.command) * 0.5  # clamp(0.05 / 0.1) = 0.5
+    assert torch.allclose(general["flight_time"], expected) and torch.equal(general["flight_time"], full["flight_time"])
+
+
+def test_a_term_is_switched_off_by_name():
+    s = _busy_state()
+    _, terms = compute_reward(s, TaskRewardConfig(disabled=("touchdown", "alive")))
+    assert "touchdown" not in terms and "alive" not in terms and "global_slip_comp" in terms
+    with pytest.raises(KeyError, match="no reward term named touchdwn"):
+        compute_reward(s, TaskRewardConfig(disabled=("touchdwn",)))
 
 
 def test_zero_weight_terms_are_not_computed_and_extra_terms_are_added():

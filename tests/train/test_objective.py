@@ -15,7 +15,7 @@ from gaitspan.algos.ppo import ppo_preset
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.rewards import AnchorConfig, TaskRewardConfig
 from gaitspan.rewards.anchor import ActionHistory
-from gaitspan.rewards.objective import EpisodeSums, assemble_objective
+from gaitspan.rewards.manager import EpisodeSums, assemble_objective
 from gaitspan.train.hooks import TrainingHook
 from gaitspan.train.objective import ENV_REWARD_TERM, GrowthObjective
 from gaitspan.train.onpolicy_runner import OnPolicyRunner

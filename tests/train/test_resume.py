@@ -253,12 +253,12 @@ def test_interrupted_and_resumed_run_ends_where_an_uninterrupted_one_does(tmp_pa
 
     config = RunConfig(steps=STEPS, seed=0, progress_bar=False, log_every_steps=100)
     uninterrupted = Runner(PointMassReach(32), cfg, config, tmp_path / "a",
-                           on_step_end=[killed_after_checkpoint, record("a")])
+                           callbacks=[killed_after_checkpoint, record("a")])
     untrained = deterministic_return(uninterrupted.agent)
     uninterrupted.learn()
     capsys.readouterr()
     resumed = Runner(PointMassReach(32), cfg, dataclasses.replace(config, resume=True), tmp_path / "b",
-                     on_step_end=[record("b")])
+                     callbacks=[record("b")])
     assert resumed.global_step == STEPS // 2 and "replay buffer restored" in capsys.readouterr().out
     resumed.learn()
 

@@ -37,7 +37,7 @@ class FastSACConfig:
     # networks
     actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
     critic_hidden_dims: tuple[int, ...] = (768, 384, 192)
-    layer_norm: bool = True
+    layer_norm: bool = True  # actor and critics
     num_critics: int = 2
     num_atoms: int = 101
     v_min: float = -20.0
@@ -72,6 +72,11 @@ class FastSACConfig:
     # speed
     bf16: bool = True  # autocast in bf16 on CUDA; ignored on CPU
     compile: bool = False
+
+    @property
+    def actor_layer_norm(self) -> bool:
+        """The actor's layer norm under PPOConfig's name, so callers read one field whatever the learner."""
+        return self.layer_norm
 
 
 def fastsac_preset(name: str) -> FastSACConfig:
@@ -115,8 +120,12 @@ class FastSAC:
         action_high: torch.Tensor | None = None,
         actor: nn.Module | None = None,
         symmetry: SymmetryAugmenter | None = None,
+        auxiliary_loss: nn.Module | None = None,
     ) -> None:
+        """``auxiliary_loss(obs_norm, obs_raw) -> scalar`` (optional) is added to the actor loss (GaitSpan's
+        coefficient anchor on its memory; plain actors get ``(obs,)``)."""
         self.cfg, self.device = cfg, torch.device(device)
+        self.auxiliary_loss = auxiliary_loss
         self.num_obs, self.num_priv_obs, self.num_actions = num_obs, num_priv_obs, num_actions
         self.action_low, self.action_high, self.action_scale, self.action_bias = action_box(
             num_actions, action_low, action_high, self.device)
@@ -157,13 +166,15 @@ class FastSAC:
         self._actor_loss_fn = torch.compile(self._actor_loss) if cfg.compile else self._actor_loss
 
     @classmethod
-    def from_env(cls, env: VecEnv, cfg: FastSACConfig, actor: nn.Module | None = None) -> FastSAC:
+    def from_env(cls, env: VecEnv, cfg: FastSACConfig, actor: nn.Module | None = None,
+                 auxiliary_loss: nn.Module | None = None) -> FastSAC:
         """Build from the env's sizes, device and action box, and its mirror functions if it has them."""
         low, high = env.action_bounds
         symmetry = SymmetryAugmenter.from_env(env) if cfg.use_symmetry else None
         if cfg.use_symmetry and symmetry is None:
             warnings.warn("use_symmetry is set but the env has no mirror_obs/mirror_priv_obs/mirror_actions: off")
-        return cls(env.num_obs, env.num_privileged_obs, env.num_actions, cfg, env.device, low, high, actor, symmetry)
+        return cls(env.num_obs, env.num_privileged_obs, env.num_actions, cfg, env.device, low, high, actor, symmetry,
+                   auxiliary_loss)
 
     def make_replay_buffer(self, num_envs: int) -> ReplayBuffer:
         return ReplayBuffer(
@@ -208,8 +219,8 @@ class FastSAC:
             self.last_parts = self._parts
         return actions
 
-    def explore(self, obs: torch.Tensor) -> torch.Tensor:
-        """Stochastic actions for data collection."""
+    def explore(self, obs: torch.Tensor, priv: torch.Tensor | None = None) -> torch.Tensor:
+        """Stochastic actions for data collection (``priv`` unused: the learners share one signature)."""
         return self.act(obs, deterministic=False)
 
     @torch.no_grad()
@@ -255,8 +266,8 @@ class FastSAC:
         actions, log_prob = self._sample(obs)
         q = self.critic.expected_q(self.critic(priv_obs, actions)).mean(0)  # mean of the critics
         loss = (alpha * log_prob - q).mean()
-        if hasattr(self.actor, "auxiliary_loss"):  # e.g. GaitSpan's coefficient anchor on its memory
-            loss = loss + self.actor.auxiliary_loss(*(obs if isinstance(obs, tuple) else (obs,)))
+        if self.auxiliary_loss is not None:
+            loss = loss + self.auxiliary_loss(*(obs if isinstance(obs, tuple) else (obs,)))
         return loss, -log_prob.detach().mean()
 
     def _step(self, optimizer: torch.optim.Optimizer, loss: torch.Tensor, params) -> None:

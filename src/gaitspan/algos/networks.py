@@ -5,8 +5,8 @@ The actor contract (what FastSAC needs from any actor): a plain actor is
 the pre-tanh Gaussian (log_std already inside the configured bounds; FastSAC clamps again as a safety net).
 A `ComposedActor` (GaitSpan's) declares `forward_parts(obs_norm, obs_raw)` instead: a deterministic base
 action plus a residual of bounded range, and it receives raw observations beside the normalised ones.
-Any actor may carry an ``auxiliary_loss`` module, called with the actor's input (normalised, or normalised
-and raw) and added to the actor loss (GaitSpan's coefficient anchor); the learners look for it.
+An auxiliary actor loss (GaitSpan's coefficient anchor) is handed to the learner (``auxiliary_loss=``), which
+calls it with the actor's input (normalised, or normalised and raw) and adds it to the actor loss.
 """
 
 from __future__ import annotations

@@ -149,9 +149,12 @@ class PPO:
         self, num_obs: int, num_priv_obs: int, num_actions: int, num_envs: int, cfg: PPOConfig,
         device: torch.device | str = "cpu", action_low: torch.Tensor | None = None,
         action_high: torch.Tensor | None = None, actor: nn.Module | None = None,
-        mirror: MirroredEnv | None = None,
+        mirror: MirroredEnv | None = None, auxiliary_loss: nn.Module | None = None,
     ) -> None:
+        """``auxiliary_loss(obs_norm, obs_raw) -> scalar`` (optional) is added to the loss of every mini-batch
+        (GaitSpan's coefficient anchor on its memory; plain actors get ``(obs_norm,)``)."""
         self.cfg, self.device = cfg, torch.device(device)
+        self.auxiliary_loss = auxiliary_loss
         self.num_obs, self.num_priv_obs, self.num_actions = num_obs, num_priv_obs, num_actions
         self.action_low, self.action_high, self.action_scale, self.action_bias = action_box(
             num_actions, action_low, action_high, self.device)
@@ -180,11 +183,12 @@ class PPO:
         self.mirror = mirror if cfg.uses_symmetry else None
 
     @classmethod
-    def from_env(cls, env: VecEnv, cfg: PPOConfig, actor: nn.Module | None = None) -> PPO:
+    def from_env(cls, env: VecEnv, cfg: PPOConfig, actor: nn.Module | None = None,
+                 auxiliary_loss: nn.Module | None = None) -> PPO:
         low, high = env.action_bounds
         mirror = env if cfg.uses_symmetry else None
         return cls(env.num_obs, env.num_privileged_obs, env.num_actions, env.num_envs, cfg, env.device, low, high,
-                   actor, mirror)
+                   actor, mirror, auxiliary_loss)
 
     # ---------------------------------------------------------------- policy
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
@@ -329,9 +333,9 @@ class PPO:
                 if cfg.symmetry_loss_coef > 0:
                     loss = loss + cfg.symmetry_loss_coef * symmetry_loss
                 terms["symmetry_loss"] = symmetry_loss
-            if hasattr(self.actor, "auxiliary_loss"):  # e.g. GaitSpan's coefficient anchor on its memory
+            if self.auxiliary_loss is not None:
                 inputs = (batch["obs_norm"][:n], batch["obs_raw"][:n]) if self.composed else (batch["obs_norm"][:n],)
-                aux = self.actor.auxiliary_loss(*inputs)
+                aux = self.auxiliary_loss(*inputs)
                 loss = loss + aux
                 terms["auxiliary_loss"] = aux
             self.optimizer.zero_grad(set_to_none=True)

@@ -76,7 +76,8 @@ METHOD_INFO: dict[str, str] = {
     "finetune": "the seed's network unfrozen (exactly the seed at init) and trained on the growth objective; "
                 "its exploration noise scales with GaitSpan's residual bound",
     "multi_experts": "energy-based multi-experts (Fu et al. 2021): 3 experts for 0-0.8 / 0.8-1.5 / 1.5-2.2 m/s, "
-                     "walking task table + mechanical-energy penalty, switched by commanded forward speed",
+                     "the general table (flight-time row and the preset's reward options included, no H-SLIP) + "
+                     "mechanical-energy penalty, switched by commanded forward speed",
     "amp": "AMP (least-squares discriminator with gradient penalty on (s, s')) with the seed's own walking "
            "rollouts as motion data: a self-imitation AMP, weaker than one with human clips",
     "gaitspan": "full GaitSpan (GaitWave memory + H-SLIP + self-anchoring)",

@@ -7,19 +7,35 @@ re-export these configs. Sigmas and their sources: see ``gaitspan.rewards.task``
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 # Table names of the per-level weights, in LEG_LEVELS order.
 LEVEL_WEIGHT_NAMES: tuple[str, str, str] = ("global_slip", "slip_up", "slip_low")
 
 
+@dataclass(frozen=True)
+class GateConfig:
+    """g_dyn = sigmoid((|v_cmd_xy| - center) / width), the regime gate every part shares: H-SLIP, the gated task
+    rows (flight time, the faded feet phase), the SA terms (g_seed = 1 - g_dyn) and the residual bound.
+
+    0.0025 at 0.5 m/s, 0.05 at 0.8, 0.27 at 1.0, 0.5 at 1.1, 0.98 at 1.5 (released seeds are trained on |v| <= 1).
+    """
+
+    center: float = 1.1  # m/s, g_dyn = 0.5 here
+    width: float = 0.1  # m/s, sigmoid temperature
+
+
 @dataclass
 class HSlipConfig:
-    """Weights and constants of the H-SLIP reward (the table's Gait & Running block minus feet phase)."""
+    """Weights and constants of the H-SLIP reward (eq. hslip_reward): the table's SLIP rows and H-SLIP's events.
+
+    The table's Flight time row is a general term (TaskRewardConfig.flight_time), kept without H-SLIP.
+    """
 
     global_slip: float = 4.8  # W_x of the global level (paper reward table)
     slip_up: float = 3.6  # W_x of the upper level
     slip_low: float = 3.6  # W_x of the lower level
-    flight_time: float = 3.6  # w_flight
+    flight: float = 0.0  # w_flight of the indicator 1[no contact]; 0: the table's Flight time row is that term
     use_global: bool = True  # level switches for the 1-/2-/3-level ablation
     use_upper: bool = True
     use_lower: bool = True
@@ -27,11 +43,8 @@ class HSlipConfig:
     reb_share: float = 1.0
     touchdown: float = 2.0  # w_td (ours; the paper gives no number)
     stance_slip: float = -1.0  # w_slip, per m/s of command-orthogonal stance foot speed (ours)
-    flight_time_max: float = 0.1  # t_max (s); <= 0: flight = 1[no contact]
     sigma_track: float = 0.5  # m/s, rebound tracking gate
     sigma_td: float = 0.5  # m/s, touchdown planar foot speed scale
-    gate_center: float = 1.1  # m/s, g_dyn = 0.5 here
-    gate_width: float = 0.1  # m/s, g_dyn sigmoid temperature
     slip_command_eps: float = 0.1  # m/s, below this the command direction fades out (full planar slip)
     lambda_hslip: float = 1.0  # lambda_H-SLIP of the total objective
 
@@ -60,6 +73,7 @@ class TaskRewardConfig:
     tracking_lin_vel: float = 3.0
     tracking_ang_vel: float = 0.15
     feet_phase: float = 1.2
+    flight_time: float = 3.6  # clamp(t_f / t_max, 0, 1), inside the g_dyn gate (as in the full method)
     ang_vel_pitch: float = -0.3
     orientation: float = -0.1
     base_height: float = -1.0
@@ -73,6 +87,7 @@ class TaskRewardConfig:
     ang_vel_sigma: float = 0.25
     feet_phase_sigma: float = 0.008
     swing_height: float = 0.09  # m
+    flight_time_max: float = 0.1  # t_max (s) of the flight-time row
     # CPU-budget options (off = the paper's table; `gaitspan grow --preset cpu` turns both on, see DESIGN-NOTES):
     # relative tracking: sigma_eff = lin_vel_sigma * max(1, |v_cmd_xy| / ref)^2 for ref > 0, so a command of
     # 2 m/s that is 1 m/s short still earns exp(-1) instead of exp(-4) and keeps its gradient.
@@ -80,13 +95,23 @@ class TaskRewardConfig:
     # Fade the feet-phase template with g_seed = 1 - g_dyn: its fixed-clock swing profile (stance foot at
     # height 0) contradicts flight and a faster cadence, so it holds the walking structure only.
     feet_phase_seed_gated: bool = False
-    # Flight time, Global SLIP, SLIP-Up, SLIP-Low (+ H-SLIP event terms); None = off
+    # Global SLIP, SLIP-Up, SLIP-Low and H-SLIP's event terms; None = off
     hslip: HSlipConfig | None = field(default_factory=HSlipConfig)
+    gate: GateConfig = field(default_factory=GateConfig)
+    disabled: tuple[str, ...] = ()  # term names switched off (an ablation by name, e.g. ("touchdown",))
+    # More terms declared in config alone: name -> rewards.manager.RewardTerm (a pure function of RewardState,
+    # weight, gate, params); summed, logged and switched off like the table's.
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def general(cls) -> TaskRewardConfig:
+        """The general table alone (flight time included), without H-SLIP: the methods "without H-SLIP"."""
+        return cls(hslip=None)
 
     @classmethod
     def walking(cls) -> TaskRewardConfig:
         """The standard walking objective for seed training: the table without flight and SLIP terms."""
-        return cls(hslip=None)
+        return cls(hslip=None, flight_time=0.0)
 
 
 @dataclass

@@ -22,7 +22,8 @@ from gaitspan.envs.randomization import (
     sample_reset_joints,
 )
 from gaitspan.rewards.state import RewardState, leg_lengths
-from gaitspan.rewards.task import compute_reward
+from gaitspan.rewards.manager import RewardManager
+from gaitspan.rewards.task import reward_terms, step_gates
 from gaitspan.robots import RobotSpec, build_model, get_robot
 
 # The critic-only columns of the privileged observation, after the actor observation (ObsBlocks.privileged).
@@ -75,7 +76,9 @@ class LocomotionEnv:
         self.flight_time = torch.zeros(n, device=dev)
         self.foot_contact = torch.zeros(n, 2, dtype=torch.bool, device=dev)
         self.last_foot_contact = torch.zeros_like(self.foot_contact)
-        self.episode_sums: dict[str, torch.Tensor] = {}
+        # The task table and H-SLIP as one manager of named terms (rewards.manager): total, terms, episode sums.
+        self.rewards = RewardManager(reward_terms(cfg.rewards), self.dt, n, dev, disabled=cfg.rewards.disabled)
+        self.tracking_error_sum = torch.zeros(n, device=dev)  # episode integral of |v_cmd_xy - v_xy|, for the logs
         self.reset_all()
 
     # ---------------------------------------------------------------- setup
@@ -181,8 +184,8 @@ class LocomotionEnv:
     # ---------------------------------------------------------------- reset
     def reset_all(self) -> tuple[torch.Tensor, torch.Tensor]:
         self._reset(torch.arange(self.num_envs))
-        for buf in self.episode_sums.values():
-            buf.zero_()
+        self.rewards.reset()
+        self.tracking_error_sum.zero_()
         self._kin = self._kinematics()
         self._prev_leg = leg_lengths(self._kin["root_pos"], self._kin["knee_pos"], self._kin["sole_pos"])
         self._prev_foot_pos = self._kin["foot_pos"]
@@ -268,10 +271,10 @@ class LocomotionEnv:
             foot_height=k["foot_pos"][..., 2] - self.foot_rest_height,
             base_height_target=self.spec.base_height_target, close_feet_threshold=self.spec.close_feet_threshold,
         )
-        reward, terms = compute_reward(state, self.cfg.rewards)
+        reward, terms = self.rewards.compute(state, step_gates(state, self.cfg.rewards))
         if self.cfg.only_positive_rewards:
             reward = reward.clamp(min=0.0)
-        self._accumulate(terms, k)
+        self.tracking_error_sum += torch.linalg.norm(self.command[:, :2] - k["base_lin_vel"][:, :2], dim=1) * self.dt
         self._prev_leg, self._prev_foot_pos = state.leg_lengths(), k["foot_pos"]
 
         self.episode_step += 1
@@ -315,22 +318,11 @@ class LocomotionEnv:
                 self.sim.add_base_velocity(pushed, sample_push(self.cfg.randomization, len(pushed), self.gen).to(self.device))
                 self.push_timer[pushed] = self._push_interval(len(pushed))
 
-    def _accumulate(self, terms: dict[str, torch.Tensor], k: dict[str, torch.Tensor]) -> None:
-        err = torch.linalg.norm(self.command[:, :2] - k["base_lin_vel"][:, :2], dim=1)
-        terms = dict(terms, tracking_error_xy=err * self.dt)
-        for name, value in terms.items():
-            buf = self.episode_sums.setdefault(name, torch.zeros(self.num_envs, device=self.device))
-            buf += value
-
     def _episode_log(self, ended: torch.Tensor) -> dict[str, float]:
         seconds = self.episode_step[ended].float() * self.dt
-        log = {}
-        for name, buf in self.episode_sums.items():
-            if name == "tracking_error_xy":
-                log["tracking_error_xy"] = float((buf[ended] / seconds).mean())
-            else:
-                log[f"rew_{name}"] = float(buf[ended].mean())
-            buf[ended] = 0.0
+        log = self.rewards.pop_episode(ended)
+        log["tracking_error_xy"] = float((self.tracking_error_sum[ended] / seconds).mean())
+        self.tracking_error_sum[ended] = 0.0
         log["episode_length_s"] = float(seconds.mean())
         return log
 

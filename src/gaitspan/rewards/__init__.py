@@ -1,25 +1,27 @@
-"""Reward terms as named pure torch functions of env state, with typed weight configs.
+"""Reward terms as named pure torch functions of step state, declared with weights, params and gates.
 
+* ``manager``: :class:`RewardTerm` and :class:`RewardManager`, the one way terms become a reward
+  (weight x dt x gate x term, total, named parts, per-episode sums); the regime gate g_dyn.
 * ``state``: :class:`RewardState`, the batched tensors the env fills each control step.
-* ``task``: the paper's general reward table and :func:`compute_reward` (sum_i w_i dt r_i).
-* ``hslip``: H-SLIP virtual-leg shaping (nested in TaskRewardConfig.hslip).
-* ``anchor``: self-anchored regularization (subtracted with lambda_SA), phase prototypes, action history.
-* ``objective``: the whole objective as named per-step contributions (:func:`assemble_objective`), the SA
-  group with its state (:class:`SelfAnchorTerms`) and per-episode sums (:class:`EpisodeSums`).
+* ``task``: the paper's general reward table (:func:`reward_terms`, with H-SLIP) and :func:`compute_reward`.
+* ``hslip``: H-SLIP virtual-leg shaping (:func:`hslip_reward_terms`, nested in TaskRewardConfig.hslip).
+* ``anchor``: self-anchored regularization (:func:`sa_reward_terms`), phase prototypes, action history.
+* ``objective``: the SA group with its state (:class:`SelfAnchorTerms`).
 """
 
-from gaitspan.rewards.anchor import (
-    ActionHistory,
-    AnchorConfig,
-    AnchorInputs,
-    PhasePrototypes,
-    as_reward_terms,
-    self_anchored_loss,
+from gaitspan.rewards.anchor import ActionHistory, AnchorConfig, AnchorInputs, PhasePrototypes, sa_reward_terms
+from gaitspan.rewards.hslip import HSlipConfig, hslip_reward_terms
+from gaitspan.rewards.manager import (
+    EpisodeSums,
+    RewardManager,
+    RewardTerm,
+    assemble_objective,
+    dynamic_gate,
+    regime_gates,
 )
-from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate, hslip_reward, hslip_terms
-from gaitspan.rewards.objective import EpisodeSums, SelfAnchorTerms, assemble_objective
+from gaitspan.rewards.objective import SelfAnchorTerms
 from gaitspan.rewards.state import LEG_LEVELS, RewardState, leg_lengths
-from gaitspan.rewards.task import TASK_TERMS, TaskRewardConfig, compute_reward
+from gaitspan.rewards.task import TaskRewardConfig, compute_reward, reward_terms, step_gates
 
 __all__ = [
     "ActionHistory",
@@ -29,16 +31,18 @@ __all__ = [
     "HSlipConfig",
     "LEG_LEVELS",
     "PhasePrototypes",
+    "RewardManager",
     "RewardState",
+    "RewardTerm",
     "SelfAnchorTerms",
-    "TASK_TERMS",
     "TaskRewardConfig",
-    "as_reward_terms",
     "assemble_objective",
     "compute_reward",
     "dynamic_gate",
-    "hslip_reward",
-    "hslip_terms",
+    "hslip_reward_terms",
     "leg_lengths",
-    "self_anchored_loss",
+    "regime_gates",
+    "reward_terms",
+    "sa_reward_terms",
+    "step_gates",
 ]

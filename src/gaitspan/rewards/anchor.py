@@ -3,9 +3,10 @@
     r_total = r_task + lambda_H-SLIP r_H-SLIP - lambda_SA L_SA
 
 L_SA = sum of the weighted terms below, each a pure, batched (N,) function of policy outputs and
-state features; all are >= 0 and differentiable in the actions (so they can also enter an actor loss):
+state features; all are >= 0 and differentiable in the actions. :func:`sa_reward_terms` declares the
+per-step ones as reward terms (weight -lambda_SA w_j) for the reward manager:
 
-* seed anchoring        g_seed ||a - a_seed||^2, g_seed = 1 - g_dyn (hslip.dynamic_gate);
+* seed anchoring        g_seed ||a - a_seed||^2, g_seed = 1 - g_dyn (manager.dynamic_gate);
 * residual compactness  ||a_res||^2;
 * phase self-similarity ||f - fbar_bin(phi)||^2 with EMA prototypes per phase bin (PhasePrototypes);
 * temporal consistency  ReLU(sim(a_seed_t, a_seed_t-1) - sim(a_t, a_t-1)), cosine sim with eps;
@@ -24,6 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from gaitspan.config.rewards import AnchorConfig
+from gaitspan.rewards.manager import RewardTerm
 
 
 @dataclass
@@ -36,14 +38,14 @@ class AnchorInputs:
     last_actions: Tensor  # (N,D) a_{t-1}
     last_seed_actions: Tensor  # (N,D) a_seed_{t-1}
     alpha: Tensor  # (N,K) wave coefficients from the memory
-    g_dyn: Tensor  # (N,) dynamic gate of the commanded speed (hslip.dynamic_gate)
+    g_dyn: Tensor  # (N,) dynamic gate of the commanded speed (manager.dynamic_gate)
     features: Tensor | None = None  # (N,F) f_t = phi(s_t), see self_similarity_features
     phase: Tensor | None = None  # (N,) rad in [-pi, pi), locomotion phase used for the bins
 
 
-def seed_anchor(actions: Tensor, seed_actions: Tensor, g_seed: Tensor) -> Tensor:
-    """g_seed ||a - a_seed||^2."""
-    return g_seed * (actions - seed_actions).square().sum(-1)
+def seed_anchor(actions: Tensor, seed_actions: Tensor) -> Tensor:
+    """||a - a_seed||^2 (its term is gated by g_seed = 1 - g_dyn, see sa_reward_terms)."""
+    return (actions - seed_actions).square().sum(-1)
 
 
 def residual_compactness(residual: Tensor) -> Tensor:
@@ -155,38 +157,34 @@ class ActionHistory:
         self.actions, self.seed_actions = state["last_actions"], state["last_seed"]
 
 
-def self_anchored_loss(
-    inputs: AnchorInputs, cfg: AnchorConfig, prototypes: PhasePrototypes | None = None
-) -> tuple[Tensor, dict[str, Tensor]]:
-    """lambda_SA * L_SA (N,) and its weighted parts (sum to it). Does not update the prototypes.
+def _seed_anchor(x: AnchorInputs) -> Tensor:
+    return seed_anchor(x.actions, x.seed_actions)
 
-    Parts: seed_anchor, residual, self_similarity (needs prototypes, features and phase), temporal,
-    coefficient. A zero weight skips the term.
+
+def _residual(x: AnchorInputs) -> Tensor:
+    return residual_compactness(x.residual)
+
+
+def _self_similarity(x: AnchorInputs, prototypes: PhasePrototypes) -> Tensor:
+    return prototypes.loss(x.features, x.phase)
+
+
+def _temporal(x: AnchorInputs, eps: float) -> Tensor:
+    return temporal_consistency(x.actions, x.last_actions, x.seed_actions, x.last_seed_actions, eps)
+
+
+def sa_reward_terms(cfg: AnchorConfig, prototypes: PhasePrototypes) -> dict[str, RewardTerm]:
+    """-lambda_SA L_SA as reward terms of AnchorInputs (zero weights included; the manager drops them):
+    sa_seed_anchor (gated by g_seed), sa_residual, sa_self_similarity (reads ``prototypes``), sa_temporal.
+
+    The coefficient anchor acts on the memory's parameters, not on the action: an actor loss
+    (train.objective.CoefficientAnchorLoss), not a term here.
     """
     lam = cfg.lambda_sa
-    terms: dict[str, Tensor] = {}
-    if cfg.seed_anchor != 0.0:
-        g_seed = 1.0 - inputs.g_dyn
-        terms["seed_anchor"] = (lam * cfg.seed_anchor) * seed_anchor(inputs.actions, inputs.seed_actions, g_seed)
-    if cfg.residual != 0.0:
-        terms["residual"] = (lam * cfg.residual) * residual_compactness(inputs.residual)
-    if cfg.self_similarity != 0.0:
-        if prototypes is None or inputs.features is None or inputs.phase is None:
-            raise ValueError("self_similarity needs prototypes, inputs.features and inputs.phase (or weight 0)")
-        terms["self_similarity"] = (lam * cfg.self_similarity) * prototypes.loss(inputs.features, inputs.phase)
-    if cfg.temporal != 0.0:
-        terms["temporal"] = (lam * cfg.temporal) * temporal_consistency(
-            inputs.actions, inputs.last_actions, inputs.seed_actions, inputs.last_seed_actions, cfg.similarity_eps
-        )
-    if cfg.coefficient != 0.0:
-        beta = inputs.alpha.new_tensor(cfg.coefficient_beta)
-        weight = coefficient_weight(inputs.g_dyn, cfg.coefficient_w_min)
-        terms["coefficient"] = (lam * cfg.coefficient) * coefficient_anchor(inputs.alpha, beta, weight)
-    if not terms:
-        return inputs.actions.new_zeros(inputs.actions.shape[0]), terms
-    return torch.stack(list(terms.values())).sum(0), terms
-
-
-def as_reward_terms(terms: dict[str, Tensor], dt: float, prefix: str = "sa_") -> dict[str, Tensor]:
-    """The SA parts as per-step reward contributions -dt * part (detached), for compute_reward's extra_terms."""
-    return {prefix + name: -dt * value.detach() for name, value in terms.items()}
+    return {
+        "sa_seed_anchor": RewardTerm(_seed_anchor, -lam * cfg.seed_anchor, "seed"),
+        "sa_residual": RewardTerm(_residual, -lam * cfg.residual),
+        "sa_self_similarity": RewardTerm(_self_similarity, -lam * cfg.self_similarity,
+                                         params={"prototypes": prototypes}),
+        "sa_temporal": RewardTerm(_temporal, -lam * cfg.temporal, params={"eps": cfg.similarity_eps}),
+    }

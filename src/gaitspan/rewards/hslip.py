@@ -4,21 +4,21 @@
         + w_slip r_slip
 
 Levels x: global (root->foot), upper (hip->knee), lower (knee->foot), see state.leg_lengths().
-All functions are pure and batched over envs; :func:`hslip_reward` assembles the equation from a
-:class:`HSlipConfig`. Per-step scaling by dt happens in task.compute_reward.
+All functions are pure and batched over envs; :func:`hslip_reward_terms` declares the equation's terms from
+a :class:`HSlipConfig` for the reward manager (``rewards.manager``), which applies weight x dt x g_dyn.
 
 Choices the paper leaves open (ours, documented here and in HSlipConfig):
 
 * one table weight per level (Global SLIP 4.8, SLIP-Up 3.6, SLIP-Low 3.6) for both compression and
   rebound: w_comp^x = comp_share * W_x, w_reb^x = reb_share * W_x, shares 1.0 by default. Over one
   stance in which a leg returns to its length, compression and rebound then pay equally.
-* flight: the table's "Flight time" term clamp(t_f / t_max, 0, 1) with weight 3.6 *is* the H-SLIP
-  flight term w_flight r_flight (inside the g_dyn gate). t_f is 0 whenever a foot touches, so it is the
-  paper's indicator 1[no contact] graded by aerial duration; t_max <= 0 gives the pure indicator.
+* flight: the general table's "Flight time" row clamp(t_f / t_max, 0, 1) (3.6, inside the g_dyn gate) is a
+  task term (``task.reward_terms``), so every method that uses the table keeps it, H-SLIP or not. H-SLIP's own
+  indicator w_flight 1[no contact] has no weight in the paper: 0 by default (HSlipConfig.flight), since
+  t_f is 0 whenever a foot touches and the row already pays the indicator, graded by aerial duration.
 * sigma_track = 0.5 m/s, so g_track = exp(-err^2 / 0.25) equals the task tracking_lin_vel term with
   Holosoma's tracking_sigma 0.25; sigma_td = 0.5 m/s; w_td = 2.0; w_slip = -1.0 (per m/s of slip).
-* g_dyn = sigmoid((|v_cmd_xy| - 1.1) / 0.1): 0.0025 at 0.5 m/s, 0.05 at 0.8, 0.27 at 1.0, 0.5 at 1.1,
-  0.98 at 1.5, ~1 at 2.0 (released seeds are trained on |v| <= 1 m/s).
+* g_dyn: one gate for every part (config.rewards.GateConfig, rewards.manager.dynamic_gate).
 * ablation presets: single_level() = global only; double_level() = upper + lower (the paper's
   double-level variant "adds local structure to knee and foot" without the whole-body leg).
 """
@@ -29,7 +29,11 @@ import torch
 from torch import Tensor
 
 from gaitspan.config.rewards import LEVEL_WEIGHT_NAMES, HSlipConfig
-from gaitspan.rewards.state import LEG_LEVELS, RewardState, yaw_from_quat
+from gaitspan.rewards.manager import RewardTerm, dynamic_gate
+from gaitspan.rewards.state import RewardState, yaw_from_quat
+
+__all__ = ["HSlipConfig", "compression", "dynamic_gate", "flight", "hslip_reward_terms", "leg_length_rate",
+           "rebound", "stance_slip", "touchdown", "tracking_gate"]
 
 
 def leg_length_rate(leg_len: Tensor, prev_leg_len: Tensor, dt: float) -> Tensor:
@@ -51,15 +55,6 @@ def tracking_gate(base_lin_vel: Tensor, command: Tensor, sigma_track: float) -> 
     """(N,) g_track = exp(-||v_base_xy - v_cmd_xy||^2 / sigma_track^2)."""
     err = (base_lin_vel[:, :2] - command[:, :2]).square().sum(-1)
     return torch.exp(-err / sigma_track**2)
-
-
-def dynamic_gate(command: Tensor, center: float = 1.1, width: float = 0.1) -> Tensor:
-    """(N,) g_dyn = sigmoid((|v_cmd_xy| - center) / width): ~0 in the seed's speed range, ~1 well above.
-
-    Also the walking-regime gate of the self-anchored terms: g_seed = 1 - g_dyn.
-    """
-    speed = torch.linalg.vector_norm(command[:, :2], dim=-1)
-    return torch.sigmoid((speed - center) / width)
 
 
 def touchdown(foot_contact: Tensor, last_foot_contact: Tensor, foot_vel: Tensor, sigma_td: float) -> Tensor:
@@ -103,57 +98,41 @@ def stance_slip(
     return (torch.linalg.vector_norm(orthogonal, dim=-1) * foot_contact).sum(-1)
 
 
-def hslip_terms(state: RewardState, cfg: HSlipConfig) -> dict[str, Tensor]:
-    """Raw (unweighted) H-SLIP terms, (N,) each: comp_/reb_{level} for enabled levels, touchdown,
-    flight, stance_slip, and the gates g_dyn, g_track. Terms with zero weight are not computed."""
-    raw: dict[str, Tensor] = {"g_dyn": dynamic_gate(state.command, cfg.gate_center, cfg.gate_width)}
-    level_w = cfg.level_weights()
-    if any(w != 0.0 for w in level_w):
-        rate = leg_length_rate(state.leg_lengths(), state.prev_leg_len, state.dt)
-        comp, reb = compression(rate, state.foot_contact), rebound(rate, state.foot_contact)
-        for i, level in enumerate(LEG_LEVELS):
-            if level_w[i] != 0.0:
-                raw[f"comp_{level}"] = comp[:, i]
-                raw[f"reb_{level}"] = reb[:, i]
-        if cfg.reb_share != 0.0:
-            raw["g_track"] = tracking_gate(state.base_lin_vel, state.command, cfg.sigma_track)
-    if cfg.touchdown != 0.0:
-        raw["touchdown"] = touchdown(state.foot_contact, state.last_foot_contact, state.foot_vel, cfg.sigma_td)
-    if cfg.flight_time != 0.0:
-        raw["flight"] = flight(state.foot_contact, state.flight_time, cfg.flight_time_max)
-    if cfg.stance_slip != 0.0:
-        raw["stance_slip"] = stance_slip(
-            state.foot_vel, state.foot_contact, state.command, state.root_quat, cfg.slip_command_eps
-        )
-    return raw
+def _compression_at(s: RewardState, level: int) -> Tensor:
+    return compression(s.leg_rate, s.foot_contact)[:, level]
 
 
-def hslip_contributions(raw: dict[str, Tensor], cfg: HSlipConfig) -> dict[str, Tensor]:
-    """Weighted parts of lambda_H-SLIP * r^H-SLIP, (N,) each; they sum to the reward.
+def _tracked_rebound_at(s: RewardState, level: int, sigma_track: float) -> Tensor:
+    return tracking_gate(s.base_lin_vel, s.command, sigma_track) * rebound(s.leg_rate, s.foot_contact)[:, level]
 
-    Names: {global_slip,slip_up,slip_low}_{comp,reb}, touchdown, flight_time, stance_slip.
+
+def _touchdown(s: RewardState, sigma_td: float) -> Tensor:
+    return touchdown(s.foot_contact, s.last_foot_contact, s.foot_vel, sigma_td)
+
+
+def _airborne(s: RewardState) -> Tensor:
+    return flight(s.foot_contact, s.flight_time, 0.0)
+
+
+def _stance_slip(s: RewardState, command_eps: float) -> Tensor:
+    return stance_slip(s.foot_vel, s.foot_contact, s.command, s.root_quat, command_eps)
+
+
+def hslip_reward_terms(cfg: HSlipConfig) -> dict[str, RewardTerm]:
+    """lambda_H r^H-SLIP as reward terms (zero weights included; the manager drops them).
+
+    Names: {global_slip,slip_up,slip_low}_{comp,reb} (a switched-off level has weight 0), touchdown, flight
+    (H-SLIP's indicator, weight 0 by default: see HSlipConfig.flight), stance_slip (outside the g_dyn gate:
+    orthogonal slip is unwanted at every speed).
     """
-    lam, g_dyn = cfg.lambda_hslip, raw["g_dyn"]
-    out: dict[str, Tensor] = {}
-    for level, name, w in zip(LEG_LEVELS, LEVEL_WEIGHT_NAMES, cfg.level_weights()):
-        if f"comp_{level}" not in raw:
-            continue
-        if cfg.comp_share != 0.0:
-            out[f"{name}_comp"] = (lam * cfg.comp_share * w) * g_dyn * raw[f"comp_{level}"]
-        if cfg.reb_share != 0.0:
-            out[f"{name}_reb"] = (lam * cfg.reb_share * w) * g_dyn * raw["g_track"] * raw[f"reb_{level}"]
-    if "touchdown" in raw:
-        out["touchdown"] = (lam * cfg.touchdown) * g_dyn * raw["touchdown"]
-    if "flight" in raw:
-        out["flight_time"] = (lam * cfg.flight_time) * g_dyn * raw["flight"]
-    if "stance_slip" in raw:  # outside the g_dyn gate: orthogonal slip is unwanted at every speed
-        out["stance_slip"] = (lam * cfg.stance_slip) * raw["stance_slip"]
-    return out
-
-
-def hslip_reward(state: RewardState, cfg: HSlipConfig) -> tuple[Tensor, dict[str, Tensor], dict[str, Tensor]]:
-    """lambda_H-SLIP * r^H-SLIP (N,), without dt; plus its weighted parts and the raw terms (for logging)."""
-    raw = hslip_terms(state, cfg)
-    parts = hslip_contributions(raw, cfg)
-    total = torch.stack(list(parts.values())).sum(0) if parts else torch.zeros_like(raw["g_dyn"])
-    return total, parts, raw
+    lam = cfg.lambda_hslip
+    terms: dict[str, RewardTerm] = {}
+    for i, (name, w) in enumerate(zip(LEVEL_WEIGHT_NAMES, cfg.level_weights())):
+        terms[f"{name}_comp"] = RewardTerm(_compression_at, lam * cfg.comp_share * w, "dyn", {"level": i})
+        terms[f"{name}_reb"] = RewardTerm(_tracked_rebound_at, lam * cfg.reb_share * w, "dyn",
+                                          {"level": i, "sigma_track": cfg.sigma_track})
+    terms["touchdown"] = RewardTerm(_touchdown, lam * cfg.touchdown, "dyn", {"sigma_td": cfg.sigma_td})
+    terms["flight"] = RewardTerm(_airborne, lam * cfg.flight, "dyn")
+    terms["stance_slip"] = RewardTerm(_stance_slip, lam * cfg.stance_slip, "always",
+                                      {"command_eps": cfg.slip_command_eps})
+    return terms

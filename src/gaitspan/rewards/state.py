@@ -12,6 +12,7 @@ bookkeeping (i.e. ``last_*`` and ``prev_leg_len`` still hold the previous step).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -71,6 +72,11 @@ class RewardState:
     def leg_lengths(self) -> Tensor:
         """(N,3,2) current virtual-leg lengths, see :func:`leg_lengths`."""
         return leg_lengths(self.root_pos, self.knee_pos, self.sole_pos)
+
+    @functools.cached_property
+    def leg_rate(self) -> Tensor:
+        """(N,3,2) virtual-leg speed (l_t - l_{t-1}) / dt, m/s (> 0: lengthening); computed once per state."""
+        return (self.leg_lengths() - self.prev_leg_len) / self.dt
 
     def check(self) -> None:
         """Raise on a shape that does not match the documented one (for tests and env debugging)."""

@@ -1,9 +1,10 @@
 """The paper's general reward table (appendix, Tab. reward_terms): one pure function per term.
 
-Per-step reward r_t = sum_i w_i * dt * r_i. The H-SLIP rows of the table (Flight time, Global SLIP,
-SLIP-Up, SLIP-Low) live in :class:`~gaitspan.rewards.hslip.HSlipConfig`, nested here as
-``TaskRewardConfig.hslip``; ``hslip=None`` switches the whole H-SLIP block off, which is the
-standard walking objective used to train seeds (:meth:`TaskRewardConfig.walking`).
+Per-step reward r_t = sum_i w_i * dt * r_i, as reward terms (:func:`reward_terms`, summed by
+``rewards.manager.RewardManager``). The SLIP rows of the table (Global SLIP, SLIP-Up, SLIP-Low) are
+H-SLIP's (:class:`~gaitspan.rewards.hslip.HSlipConfig`, nested as ``TaskRewardConfig.hslip``;
+``hslip=None`` switches H-SLIP off and keeps the flight-time row, :meth:`TaskRewardConfig.general`).
+The standard walking objective used to train seeds drops flight too (:meth:`TaskRewardConfig.walking`).
 
 Sigmas (the paper omits them), from Holosoma (amazon-far/holosoma, managers/reward/terms/locomotion.py
 and config_values/loco/{g1,h1,t1}/reward.py):
@@ -17,14 +18,20 @@ and config_values/loco/{g1,h1,t1}/reward.py):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import torch
 from torch import Tensor
 
 from gaitspan.config.rewards import TaskRewardConfig
-from gaitspan.rewards.hslip import HSlipConfig, dynamic_gate, hslip_reward
-from gaitspan.rewards.objective import assemble_objective
+from gaitspan.rewards.hslip import hslip_reward_terms
+from gaitspan.rewards.manager import (
+    RewardTerm,
+    active_terms,
+    assemble_objective,
+    dynamic_gate,
+    regime_gates,
+    weighted_terms,
+)
 from gaitspan.rewards.state import RewardState, yaw_from_quat
 
 # ---------------------------------------------------------------------------------------------
@@ -72,8 +79,7 @@ def feet_phase(foot_height: Tensor, gait_phase: Tensor, swing_height: float, sig
 
 
 def flight_time(flight_time_s: Tensor, t_max: float) -> Tensor:
-    """clamp(t_f / t_max, 0, 1), t_f the current aerial duration (s). In compute_reward this row is
-    the H-SLIP flight term (hslip.flight, weighted by HSlipConfig.flight_time, inside the g_dyn gate)."""
+    """clamp(t_f / t_max, 0, 1), t_f the current aerial duration (s; 0 while a foot touches)."""
     return torch.clamp(flight_time_s / t_max, 0.0, 1.0)
 
 
@@ -146,60 +152,62 @@ def alive(num_envs: int, like: Tensor) -> Tensor:
 # ---------------------------------------------------------------------------------------------
 
 
-_TermFn = Callable[[RewardState, TaskRewardConfig], Tensor]
+def reward_terms(cfg: TaskRewardConfig) -> dict[str, RewardTerm]:
+    """The env's part of the objective as reward terms: the general table, then H-SLIP (cfg.hslip not None),
+    then ``cfg.extra``; zero weights included (the manager drops them, and the names in ``cfg.disabled``).
 
-# config field -> raw term; the key is also the term's name in compute_reward's output.
-TASK_TERMS: dict[str, _TermFn] = {
-    "tracking_lin_vel": lambda s, c: tracking_lin_vel(s.base_lin_vel, s.command, c.lin_vel_sigma,
-                                                      c.lin_vel_sigma_speed_ref),
-    "tracking_ang_vel": lambda s, c: tracking_ang_vel(s.base_ang_vel, s.command, c.ang_vel_sigma),
-    "feet_phase": lambda s, c: feet_phase(s.feet_height, s.gait_phase, c.swing_height, c.feet_phase_sigma),
-    "ang_vel_pitch": lambda s, c: penalty_ang_vel_pitch(s.base_ang_vel),
-    "orientation": lambda s, c: penalty_orientation(s.projected_gravity),
-    "base_height": lambda s, c: penalty_base_height(s.base_height, s.base_height_target),
-    "original_pose": lambda s, c: penalty_original_pose(s.dof_pos, s.default_pose, s.pose_weights),
-    "action_rate": lambda s, c: penalty_action_rate(s.actions, s.last_actions),
-    "close_feet": lambda s, c: penalty_close_feet(s.foot_pos, s.root_quat, s.close_feet_threshold),
-    "feet_orientation": lambda s, c: penalty_feet_orientation(s.foot_projected_gravity),
-    "ankle_roll_action": lambda s, c: penalty_ankle_roll_action(s.actions, s.ankle_roll_idx),
-    "alive": lambda s, c: alive(s.num_envs, s.base_height),
-}
-
-
-def compute_reward(
-    state: RewardState,
-    cfg: TaskRewardConfig,
-    extra_terms: dict[str, Tensor] | None = None,
-    diagnostics: dict[str, Tensor] | None = None,
-) -> tuple[Tensor, dict[str, Tensor]]:
-    """Per-step reward (N,) and its parts name -> (N,), which sum to it exactly.
-
-    * table terms: w_i * dt * r_i, named after their TaskRewardConfig field;
-    * H-SLIP (cfg.hslip not None): dt * lambda_H-SLIP * (weighted H-SLIP parts), named as in
-      hslip.hslip_contributions (global_slip_comp, ..., flight_time, stance_slip);
-    * extra_terms: added as given, i.e. already weighted per-step contributions (for example the
-      self-anchored penalty, see anchor.as_reward_terms); a name clash raises KeyError.
-
-    The sum is `objective.assemble_objective`'s, the one the training loop's objective uses.
-
-    If ``diagnostics`` is a dict, the raw H-SLIP terms and gates (g_dyn, g_track, ...) are put in it.
+    Gated rows: flight time in g_dyn (as in the full method, with or without H-SLIP); feet phase in
+    g_seed = 1 - g_dyn when ``feet_phase_seed_gated``.
     """
-    dt = state.dt
-    terms: dict[str, Tensor] = {}
-    for name, term in TASK_TERMS.items():
-        weight = getattr(cfg, name)
-        if weight != 0.0:
-            terms[name] = (weight * dt) * term(state, cfg)
-    hslip_on = cfg.hslip is not None and cfg.hslip.lambda_hslip != 0.0
-    parts, raw = hslip_reward(state, cfg.hslip)[1:] if hslip_on else ({}, {})
-    if "feet_phase" in terms and cfg.feet_phase_seed_gated:  # H-SLIP's g_dyn when it has one: one gate per step
-        gate = cfg.hslip if cfg.hslip is not None else HSlipConfig()
-        g_dyn = raw["g_dyn"] if "g_dyn" in raw else dynamic_gate(state.command, gate.gate_center, gate.gate_width)
-        terms["feet_phase"] = terms["feet_phase"] * (1.0 - g_dyn)
-    for name, value in parts.items():
-        terms[name] = dt * value
-    if diagnostics is not None:
-        diagnostics.update(raw)
+    c = cfg
+    terms: dict[str, RewardTerm] = {
+        "tracking_lin_vel": RewardTerm(lambda s, sigma, speed_ref: tracking_lin_vel(s.base_lin_vel, s.command, sigma,
+                                                                                     speed_ref),
+                                       c.tracking_lin_vel, params={"sigma": c.lin_vel_sigma,
+                                                                   "speed_ref": c.lin_vel_sigma_speed_ref}),
+        "tracking_ang_vel": RewardTerm(lambda s, sigma: tracking_ang_vel(s.base_ang_vel, s.command, sigma),
+                                       c.tracking_ang_vel, params={"sigma": c.ang_vel_sigma}),
+        "feet_phase": RewardTerm(lambda s, swing_height, sigma: feet_phase(s.feet_height, s.gait_phase, swing_height,
+                                                                           sigma),
+                                 c.feet_phase, "seed" if c.feet_phase_seed_gated else "always",
+                                 {"swing_height": c.swing_height, "sigma": c.feet_phase_sigma}),
+        "ang_vel_pitch": RewardTerm(lambda s: penalty_ang_vel_pitch(s.base_ang_vel), c.ang_vel_pitch),
+        "orientation": RewardTerm(lambda s: penalty_orientation(s.projected_gravity), c.orientation),
+        "base_height": RewardTerm(lambda s: penalty_base_height(s.base_height, s.base_height_target), c.base_height),
+        "original_pose": RewardTerm(lambda s: penalty_original_pose(s.dof_pos, s.default_pose, s.pose_weights),
+                                    c.original_pose),
+        "action_rate": RewardTerm(lambda s: penalty_action_rate(s.actions, s.last_actions), c.action_rate),
+        "close_feet": RewardTerm(lambda s: penalty_close_feet(s.foot_pos, s.root_quat, s.close_feet_threshold),
+                                 c.close_feet),
+        "feet_orientation": RewardTerm(lambda s: penalty_feet_orientation(s.foot_projected_gravity),
+                                       c.feet_orientation),
+        "ankle_roll_action": RewardTerm(lambda s: penalty_ankle_roll_action(s.actions, s.ankle_roll_idx),
+                                        c.ankle_roll_action),
+        "alive": RewardTerm(lambda s: alive(s.num_envs, s.base_height), c.alive),
+        "flight_time": RewardTerm(lambda s, t_max: flight_time(s.flight_time, t_max), c.flight_time, "dyn",
+                                  {"t_max": c.flight_time_max}),
+    }
+    if c.hslip is not None and c.hslip.lambda_hslip != 0.0:
+        terms.update(hslip_reward_terms(c.hslip))
+    clash = set(terms) & set(c.extra)
+    if clash:
+        raise KeyError(f"extra reward terms {', '.join(sorted(clash))} clash with the table's")
+    return {**terms, **c.extra}
+
+
+def step_gates(state: RewardState, cfg: TaskRewardConfig) -> dict[str, Tensor]:
+    """The gates of one env step, from its command (one g_dyn for every term of the step)."""
+    return regime_gates(dynamic_gate(state.command, cfg.gate))
+
+
+def compute_reward(state: RewardState, cfg: TaskRewardConfig,
+                   extra_terms: dict[str, Tensor] | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+    """Per-step reward (N,) and its parts name -> (N,) (weight x dt x gate x term), which sum to it exactly.
+
+    The env's RewardManager does the same and keeps episode sums; this is the stateless form (tests, probes).
+    ``extra_terms``: already weighted per-step contributions added as given; a name clash raises KeyError.
+    """
+    terms = weighted_terms(active_terms(reward_terms(cfg), cfg.disabled), state, state.dt, step_gates(state, cfg))
     if not terms and not extra_terms:
         return state.base_height.new_zeros(state.num_envs), terms
     return assemble_objective(terms, extra_terms or {})

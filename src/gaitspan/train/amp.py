@@ -171,6 +171,7 @@ def train_amp(cfg: Grow, amp: AMPConfig) -> int:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     reference = reference_pairs(cfg, amp)
-    env_cfg = dataclasses.replace(grow_env_config(cfg, ()), rewards=TaskRewardConfig.walking())
+    env_cfg = grow_env_config(cfg, ())  # the task part: the general table with the growth options, no H-SLIP
+    env_cfg = dataclasses.replace(env_cfg, rewards=dataclasses.replace(env_cfg.rewards, hslip=None))
     env = LocomotionEnv(env_cfg)
     return train_actor(env, cfg, "amp", hook=AMPHook(env, reference, amp))

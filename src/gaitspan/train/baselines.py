@@ -25,7 +25,7 @@ import torch
 
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.grow import Grow
-from gaitspan.config.rewards import TaskRewardConfig
+from gaitspan.config.rewards import GateConfig
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.policies.baselines import (
@@ -40,12 +40,11 @@ from gaitspan.policies.baselines import (
     multi_experts_payload,
 )
 from gaitspan.policies.seed import FrozenMLP
-from gaitspan.rewards.hslip import HSlipConfig
 from gaitspan.robots import get_robot
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
 from gaitspan.train.grow import grow_env_config, learner, load_seed
-from gaitspan.train.runner import RunConfig, Runner, write_run_config
+from gaitspan.train.runner import RunConfig, write_run_config
 from gaitspan.train.hooks import TrainingHook
 
 DEFAULT_LOG_STD_INIT = -2.5  # the middle of FastSAC's [-5, 0] log-std range, GaussianActor's initial value
@@ -73,7 +72,7 @@ def train_actor(env: LocomotionEnv, cfg: Grow, method: str, actor=None, hook=Non
         return 1
     agent = runner.agent
     if arch == "gaussian":
-        layer_norm = agent_cfg.layer_norm if runner_cls is Runner else agent_cfg.actor_layer_norm
+        layer_norm = agent_cfg.actor_layer_norm
         arch_config = gaussian_config(agent.actor, env.num_obs, env.num_actions, agent_cfg.actor_hidden_dims,
                                       layer_norm)
     payload = baseline_payload(agent.actor, arch, arch_config or {}, agent.obs_normalizer if
@@ -94,8 +93,8 @@ def train_scratch(cfg: Grow) -> int:
 
 def command_gate(env: LocomotionEnv) -> dict:
     """GaitSpan's g_dyn gate on the commanded planar speed, as the observation holds the command."""
-    lin, hslip = env.layout.slice("command_lin_vel"), HSlipConfig()
-    return {"gate_center": hslip.gate_center, "gate_width": hslip.gate_width,
+    lin, gate = env.layout.slice("command_lin_vel"), GateConfig()
+    return {"gate_center": gate.center, "gate_width": gate.width,
             "command_columns": (lin.start, lin.start + 1), "command_scale": env.layout.scale("command_lin_vel")}
 
 
@@ -154,11 +153,12 @@ class EnergyPenalty(TrainingHook):
 
 
 def band_env_config(cfg: Grow, band: tuple[float, float]) -> EnvConfig:
-    """The growth env with the walking task table and forward commands in ``band`` (standing only in the first)."""
+    """The growth env with its general table and reward options (relative tracking sigma, faded feet phase, the
+    flight-time row) but no H-SLIP, and forward commands in ``band`` (standing only in the first)."""
     env_cfg = grow_env_config(cfg, ())
     commands = dataclasses.replace(CommandConfig.growth(cfg.max_speed), lin_vel_x=tuple(band), bias_end=1.0,
                                    standing_prob=CommandConfig().standing_prob if band[0] <= 0.0 else 0.0)
-    return dataclasses.replace(env_cfg, commands=commands, rewards=TaskRewardConfig.walking())
+    return dataclasses.replace(env_cfg, commands=commands, rewards=dataclasses.replace(env_cfg.rewards, hslip=None))
 
 
 def train_multi_experts(cfg: Grow, bands: tuple[tuple[float, float], ...], energy_weight: float) -> int:

@@ -15,7 +15,7 @@ import torch
 
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.grow import Grow
-from gaitspan.config.rewards import HSlipConfig, TaskRewardConfig
+from gaitspan.config.rewards import GateConfig, HSlipConfig, TaskRewardConfig
 from gaitspan.errors import GaitSpanError
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
@@ -35,11 +35,11 @@ def actor_config(cfg: Grow, residual_hidden_dims: tuple[int, ...]) -> GaitSpanAc
     memory = MemoryConfig(speed_max=cfg.max_speed, retrieval=cfg.retrieval, resolution_weights=cfg.resolution_weights,
                           init="zero" if cfg.composition == "additive" else "beta",
                           init_output_weight_scale=0.0 if cfg.composition == "additive" else 1e-2)
-    hslip = HSlipConfig()
+    gate = GateConfig()
     return GaitSpanActorConfig(
         variant=variant, memory=memory, composition=cfg.composition, residual_hidden_dims=residual_hidden_dims,
         residual_log_std_init=cfg.residual_log_std_init, residual_range=cfg.residual_range,
-        residual_range_run=cfg.residual_range_run, gate_center=hslip.gate_center, gate_width=hslip.gate_width,
+        residual_range_run=cfg.residual_range_run, gate_center=gate.center, gate_width=gate.width,
     )
 
 
@@ -93,22 +93,19 @@ def run_grow(cfg: Grow) -> int:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     agent_cfg, runner_cls = learner(cfg)
-    hidden = getattr(agent_cfg, "actor_hidden_dims", (256, 128, 64))
-    actor_cfg = actor_config(cfg, hidden)
+    actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
     env = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
     seed_path = seed_file(cfg.seed_policy, env)
     seed = load_seed(seed_path, env)
     actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
     env = SeedWaveEnv(env, actor)
     hook = GrowthObjective(actor, cfg.anchor, env.env)  # the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
-    actor.auxiliary_loss = hook.coefficient_anchor  # an actor loss: it acts on the memory's parameters
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes, progress_bar=cfg.progress)
     snapshots = Snapshots(cfg, actor, seed_path)
-    if runner_cls is Runner:
-        runner = Runner(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook, on_step_end=[snapshots])
-    else:
-        runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook, on_iteration=[snapshots])
+    # The coefficient anchor is an actor loss: it acts on the memory's parameters, not through the reward.
+    runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook,
+                        auxiliary_loss=hook.coefficient_anchor, callbacks=[snapshots])
     write_run_config(cfg.out, grow=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
                      learner=dataclasses.asdict(runner.agent_cfg), actor=actor_cfg.to_dict())
     result = runner.learn()

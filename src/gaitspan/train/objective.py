@@ -1,10 +1,11 @@
 """The training loop's one assembly point of the growth objective: r = r_task + lambda_H r_H-SLIP - lambda_SA L_SA.
 
-The env computes r_task and r_H-SLIP (they need physics state; `rewards.task.compute_reward`, named terms) and
-publishes the step's pre-reset state in ``info["step_state"]``. `GrowthObjective` adds the SA group
-(`rewards.objective.SelfAnchorTerms`) from the actor's parts of the *same* step (the parts the learner acted
+The env computes r_task and r_H-SLIP (they need physics state; its `rewards.manager.RewardManager` of
+`rewards.task.reward_terms`) and publishes the named terms and the step's pre-reset state in ``info``.
+`GrowthObjective` adds the SA group (`rewards.objective.SelfAnchorTerms`, a manager of
+`rewards.anchor.sa_reward_terms`) from the actor's parts of the *same* step (the parts the learner acted
 with) and that pre-reset state, with the one g_dyn the actor computed from the command it saw, and sums all
-named contributions with `rewards.objective.assemble_objective`. The coefficient anchor acts on the memory's
+named contributions with `rewards.manager.assemble_objective`. The coefficient anchor acts on the memory's
 parameters (it depends on state and command, not on the action), so it is an auxiliary actor loss
 (`CoefficientAnchorLoss`, owned here as ``coefficient_anchor``), not a reward.
 
@@ -15,14 +16,13 @@ anchor's last value as train/coefficient_anchor.
 
 from __future__ import annotations
 
-import dataclasses
-
 import torch
 
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.policies.gaitspan_actor import GaitSpanActor
-from gaitspan.rewards.anchor import AnchorInputs, self_anchored_loss
-from gaitspan.rewards.objective import EpisodeSums, SelfAnchorTerms, assemble_objective
+from gaitspan.rewards.anchor import coefficient_anchor, coefficient_weight
+from gaitspan.rewards.manager import assemble_objective
+from gaitspan.rewards.objective import SelfAnchorTerms
 from gaitspan.train.hooks import TrainingHook
 
 ENV_REWARD_TERM = "task_hslip"  # the env's r_task + lambda_H r_H-SLIP when it does not publish its named parts
@@ -44,21 +44,20 @@ class CoefficientAnchorLoss(torch.nn.Module):
 
     def __init__(self, actor: GaitSpanActor, cfg: AnchorConfig):
         super().__init__()
-        self.cfg = dataclasses.replace(cfg, seed_anchor=0.0, residual=0.0, self_similarity=0.0, temporal=0.0,
-                                       coefficient_beta=rest_coefficients(actor))
+        self.weight = cfg.lambda_sa * cfg.coefficient
+        self.w_min = cfg.coefficient_w_min
+        self.register_buffer("rest", torch.tensor(rest_coefficients(actor)), persistent=False)
         self._actor = [actor]  # not a submodule: the actor owns this loss, not the other way round
         self.last_value: torch.Tensor | None = None
 
     def forward(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> torch.Tensor:
         actor = self._actor[0]
-        if self.cfg.coefficient == 0.0 or actor.memory is None:
+        if self.weight == 0.0 or actor.memory is None:
             return obs_norm.new_zeros(())
         command = actor.command(obs_raw[..., : actor.obs_dim])
         alpha = actor.memory(actor.memory_state(obs_norm[..., : actor.obs_dim]), command)
-        parts = AnchorInputs(actions=obs_norm, seed_actions=obs_norm, residual=obs_norm, last_actions=obs_norm,
-                             last_seed_actions=obs_norm, alpha=alpha, g_dyn=actor.dynamic_gate(command))
-        loss, _ = self_anchored_loss(parts, self.cfg)
-        loss = loss.mean()
+        weight = coefficient_weight(actor.dynamic_gate(command), self.w_min)
+        loss = (self.weight * coefficient_anchor(alpha, self.rest.to(alpha), weight)).mean()
         self.last_value = loss.detach()
         return loss
 
@@ -76,7 +75,7 @@ class GrowthObjective(TrainingHook):
         self.scale = env.spec.action_scale
         self.speed_max = env.cfg.commands.lin_vel_x[1]
         self.sa_terms = SelfAnchorTerms(cfg, env.dt, env.num_envs, env.num_actions, env.default_pose.float())
-        self.episode_sums = EpisodeSums(env.num_envs, env.device)  # of the SA terms: the env sums its own
+        self.num_envs, self.device = env.num_envs, env.device
         self.coefficient_anchor = CoefficientAnchorLoss(actor, cfg)  # the actor's auxiliary loss
         self.agent = None
         self._episode_log: dict[str, float] = {}
@@ -112,10 +111,9 @@ class GrowthObjective(TrainingHook):
         parts = self._parts(obs)
         sa = self.sa_contributions(parts, actions, info)
         total, _ = assemble_objective(self.env_contributions(reward, info), sa)
-        self.episode_sums.add(sa)
         ended = done.bool().nonzero().flatten()
         if len(ended):
-            self._episode_log = self.episode_sums.pop(ended)
+            self._episode_log = self.sa_terms.manager.pop_episode(ended)
             self.sa_terms.reset(ended)
         scalars = {name: value.mean() / -self.sa_terms.dt for name, value in sa.items()}  # lambda_SA w_j L_j
         if parts["alpha"].shape[1] > 1:
@@ -127,8 +125,8 @@ class GrowthObjective(TrainingHook):
 
     def on_reset(self) -> None:
         """Every env restarts (the runner's env.reset()): the SA terms' per-env state and the sums too."""
-        self.sa_terms.reset(torch.arange(self.episode_sums.num_envs, device=self.episode_sums.device))
-        self.episode_sums.reset()
+        self.sa_terms.reset(torch.arange(self.num_envs, device=self.device))
+        self.sa_terms.manager.reset()
         self._episode_log = {}
 
     def pop_episode_log(self) -> dict[str, float]:

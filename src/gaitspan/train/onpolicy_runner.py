@@ -27,23 +27,23 @@ class OnPolicyRunner(RunnerBase):
 
     ``hook``: as Runner's (a `train.hooks.TrainingHook`); its ``on_step`` gets the actions the env executed (the
     sample clipped into the action box). Checkpoints: `train.checkpoint.RunCheckpoints` plus the iteration.
-    ``on_iteration``: callables ``f(runner)`` run after every update (e.g. policy snapshots).
+    ``auxiliary_loss``: added to PPO's loss; ``callbacks``: ``f(runner)`` after every iteration (a rollout and its
+    update), e.g. policy snapshots. The same contract as Runner's (`train.runner_base.RunnerBase`).
     """
 
     algo, log_prefix = "ppo", "[ppo-runner]"
 
     def __init__(
         self, env: VecEnv, ppo_cfg: PPOConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
-        on_iteration: list[Callable[[OnPolicyRunner], None]] | None = None,
+        auxiliary_loss=None, callbacks: list[Callable[[OnPolicyRunner], None]] | None = None,
     ) -> None:
         if ddp.is_distributed():
             raise NotImplementedError("the PPO runner is single-process; use --algo fastsac under torchrun")
         self._init_run(env, ppo_cfg, run_cfg, log_dir)
         seed_everything(run_cfg.seed)  # before building networks, so initial weights follow the seed
-        self.agent = PPO.from_env(env, ppo_cfg, actor)
-        self.on_iteration = list(on_iteration or [])
+        self.agent = PPO.from_env(env, ppo_cfg, actor, auxiliary_loss)
         self.iteration = 0  # PPO updates over all calls
-        self._start_run(hook)
+        self._start_run(hook, callbacks)
 
     @property
     def num_updates(self) -> int:
@@ -98,7 +98,7 @@ class OnPolicyRunner(RunnerBase):
                     run.result = self._nan_stop(f"losses ({', '.join(metrics)})")
                     break
                 run.stats.add_metrics(metrics)
-                for callback in self.on_iteration:
+                for callback in self.callbacks:
                     callback(self)
                 self._end_iteration(run, loop_start)
         return self._finish(run, at=f" (iteration {self.iteration})")

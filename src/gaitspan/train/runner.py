@@ -54,16 +54,17 @@ class Runner(RunnerBase):
 
     def __init__(
         self, env: VecEnv, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
-        on_step_end: list | None = None,
+        auxiliary_loss=None, callbacks: list | None = None,
     ) -> None:
-        """``hook`` (a `train.hooks.TrainingHook`, optional) extends the loop without touching it: it may
-        reshape each step's reward from policy outputs (GaitSpan's self-anchored terms) and log extras.
-        ``on_step_end``: callables ``f(runner)`` after every step (e.g. policy snapshots)."""
+        """The runner contract both runners share (`train.runner_base.RunnerBase`): ``actor`` (optional) replaces
+        the learner's default actor; ``hook`` (a `train.hooks.TrainingHook`) may reshape each step's reward from
+        policy outputs (GaitSpan's self-anchored terms) and log extras; ``auxiliary_loss`` goes to the learner's
+        actor loss; ``callbacks``: ``f(runner)`` after every iteration (here: every env step and its updates)."""
         self._init_run(env, agent_cfg, run_cfg, log_dir)
         # Data parallel under torchrun: each rank its own envs and replay shard; rank 0 logs and checkpoints.
         self.distributed = ddp.is_distributed()
         seed_everything(ddp.rank_seed(run_cfg.seed))  # before building networks, so initial weights follow the seed
-        self.agent = FastSAC.from_env(env, agent_cfg, actor)
+        self.agent = FastSAC.from_env(env, agent_cfg, actor, auxiliary_loss)
         if self.distributed:
             for module in (self.agent.actor, self.agent.critic, self.agent.target_critic):
                 ddp.broadcast_parameters(module)
@@ -72,9 +73,8 @@ class Runner(RunnerBase):
                 self.agent.actor_optimizer, self.agent.critic_optimizer, self.agent.alpha_optimizer
             )
         self.replay = self.agent.make_replay_buffer(env.num_envs)
-        self.on_step_end = list(on_step_end or [])  # callables f(runner) after every step (e.g. snapshots)
         self.num_updates = 0  # critic gradient steps in this process
-        self._start_run(hook)
+        self._start_run(hook, callbacks)
 
     # ---------------------------------------------------------------- checkpoints (see RunCheckpoints)
     @property
@@ -167,7 +167,7 @@ class Runner(RunnerBase):
                         break
                     run.stats.add_metrics(metrics)
                 self._end_iteration(run, loop_start)
-                for callback in self.on_step_end:
+                for callback in self.callbacks:
                     callback(self)
         return self._finish(run)
 

@@ -124,10 +124,11 @@ class RunnerBase(RunClock, RunCheckpoints):
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.device = torch.device(env.device)
 
-    def _start_run(self, hook) -> None:
-        """Hook, counters and clocks, then resume (run_cfg.resume); last in __init__, once the agent and what
-        the runner's checkpoint adds exist."""
+    def _start_run(self, hook, callbacks=None) -> None:
+        """Hook, callbacks, counters and clocks, then resume (run_cfg.resume); last in __init__, once the agent and
+        what the runner's checkpoint adds exist."""
         self.hook = hook if hook is not None else TrainingHook()
+        self.callbacks = list(callbacks or [])  # f(runner) after every iteration (e.g. policy snapshots)
         self.hook.bind(self.agent)
         self.global_step = 0  # vectorised env steps over all calls
         self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
