@@ -308,6 +308,33 @@ def write_outputs(summary: dict[str, Any], out_dir: Path) -> list[Path]:
             plot_learning_speed(summary["runs"], out_dir / "learning_speed_steps.png", "steps", targets, note)]
 
 
+def time_to_run_record(summary: dict[str, Any], machine: str, load: int) -> dict[str, Any]:
+    """``zoo/learning_speed/time_to_run.json``: per run (RNG seed) whether and when it met the running target with
+    the walking check, from the runs' config.json (command, preset, seed) and the yardstick's series.
+
+    ``load``: how many other training runs shared the machine's cores while these ran.
+    """
+    runs, commands, presets = [], [], set()
+    for r in summary["runs"]:
+        config = json.loads((Path(r["run_dir"]) / "config.json").read_text())
+        grow = config.get("grow", {})
+        presets.add(grow.get("preset"))
+        commands.append(config.get("command"))
+        t = r["time_to_target_with_walking"]
+        runs.append({"seed": grow.get("seed"), "run_dir": r["run_dir"], "reached": t is not None,
+                     "time_to_target_s": None if t is None else float(t["wall_clock_s"]),
+                     "env_steps_to_target": None if t is None else int(t["env_steps"]),
+                     "snapshots": len(r["series"]),
+                     "last_snapshot_s": max((e["wall_clock_s"] for e in r["series"]), default=None)})
+    # The median over all runs; a run that never reached counts as slower than every run that did.
+    times = [run["time_to_target_s"] if run["reached"] else math.inf for run in runs]
+    median = float(np.median(times)) if times else math.inf
+    return {"format": "gaitspan-time-to-run-v1", "preset": presets.pop() if len(presets) == 1 else sorted(presets),
+            "command": commands[0] if len(set(commands)) <= 1 else commands, "machine": machine, "load": load,
+            "eval": summary["eval"], "targets": summary["targets"], "runs": runs,
+            "median_time_to_target_s": median if math.isfinite(median) else None}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", type=Path, help="run folders holding snapshots/step_*.pt")
@@ -323,6 +350,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--reevaluate", action="store_true", help="discard the runs' caches")
     parser.add_argument("--watch", action="store_true", help="re-check for new snapshots every --interval s")
     parser.add_argument("--interval", type=float, default=60.0)
+    parser.add_argument("--time-to-run", type=Path, default=None,
+                        help="also write this time_to_run.json (one entry per run: seed, reached, time and env steps "
+                             "to the target with the walking check)")
+    parser.add_argument("--machine", default="x86_64, 2 CPU cores, no GPU", help="for --time-to-run")
+    parser.add_argument("--load", type=int, default=1,
+                        help="for --time-to-run: how many other training runs shared the cores")
     args = parser.parse_args(argv)
     labels = args.label or [p.resolve().name for p in args.runs]
     if len(labels) != len(args.runs):
@@ -342,6 +375,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 t = r["time_to_target"]
                 print(f"{r['label']}: {len(r['series'])} snapshots, time to target " + (
                     "not reached" if t is None else f"{t['wall_clock_s'] / 3600:.2f} h ({t['env_steps']:,} env steps)"))
+            if args.time_to_run is not None:
+                record = time_to_run_record(summary, args.machine, args.load)
+                _write_json(args.time_to_run, record)
+                paths.append(args.time_to_run)
             print("wrote " + ", ".join(map(str, paths)))
             last = summary
         if not args.watch:

@@ -90,6 +90,30 @@ def test_walking_check_uses_the_seed_tracking_and_flight_at_half_speed():
     assert bench.time_to_target(series, seed_metrics=seed)["wall_clock_s"] == 3 * 3600.0
 
 
+def test_time_to_run_record_lists_every_seed_and_the_median(tmp_path):
+    bench = _bench()
+    seed = {"0.5": {"tracking_error": 0.15, "mean_flight_time": 0.0, "fall_rate": 0.0}}
+    runs = []
+    for rng_seed, series in ((0, [_entry(1.0, 64000, 0.2, 0.08, 0.0, track05=0.16)]),
+                             (1, [_entry(1.0, 64000, 0.9, 0.0, 0.0), _entry(2.0, 128000, 0.2, 0.06, 0.0)]),
+                             (2, [_entry(1.0, 64000, 0.9, 0.0, 0.0)])):
+        run_dir = tmp_path / f"s{rng_seed}"
+        run_dir.mkdir()
+        command = f"gaitspan grow --preset cpu --seconds 14400 --seed {rng_seed} --out {run_dir}"
+        (run_dir / "config.json").write_text(json.dumps({"command": command,
+                                                         "grow": {"preset": "cpu", "seed": rng_seed}}))
+        runs.append({"run_dir": str(run_dir), "series": series,
+                     "time_to_target_with_walking": bench.time_to_target(series, seed_metrics=seed)})
+    record = bench.time_to_run_record({"eval": {}, "targets": {}, "runs": runs}, machine="2 cores", load=1)
+    assert record["preset"] == "cpu" and record["load"] == 1 and len(record["command"]) == 3
+    assert [(r["seed"], r["reached"], r["time_to_target_s"], r["env_steps_to_target"]) for r in record["runs"]] == [
+        (0, True, 3600.0, 64000), (1, True, 7200.0, 128000), (2, False, None, None)]
+    assert record["median_time_to_target_s"] == 7200.0  # the run that never reached counts as the slowest
+    runs[1]["time_to_target_with_walking"] = None
+    assert bench.time_to_run_record({"eval": {}, "targets": {}, "runs": runs}, "2 cores", 1)[
+        "median_time_to_target_s"] is None  # two of three never reached
+
+
 # ------------------------------------------------------------------------------------------ figure
 def test_plot_writes_a_png_from_synthetic_runs(tmp_path):
     bench = _bench()
