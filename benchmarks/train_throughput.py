@@ -18,7 +18,8 @@ from pathlib import Path
 import torch
 
 from gaitspan.algos.fastsac import fastsac_preset
-from gaitspan.train.runner import RunConfig, Runner
+from gaitspan.train.offpolicy_runner import OffPolicyRunner
+from gaitspan.train.runner_base import RunConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,7 +61,7 @@ def main() -> None:
     cfg.use_symmetry = not args.no_symmetry
     env = make_env(args.env, args.num_envs, args.device)
     with tempfile.TemporaryDirectory() as log_dir:
-        runner = Runner(env, cfg, RunConfig(steps=args.steps, progress_bar=False, sync_timers=True), log_dir)
+        runner = OffPolicyRunner(env, cfg, RunConfig(steps=args.steps, progress_bar=False, sync_timers=True), log_dir)
         start = time.perf_counter()
         runner.learn()
         wall = time.perf_counter() - start

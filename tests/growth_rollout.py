@@ -25,7 +25,7 @@ def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray
     from gaitspan.policies.gaitspan_actor import GaitSpanActor
     from gaitspan.train.grow import SeedWaveEnv, actor_config, grow_env_config, learner, load_seed
     from gaitspan.train.objective import GrowthObjective
-    from gaitspan.train.runner import RunConfig
+    from gaitspan.train.runner_base import RunConfig
 
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as out:

@@ -20,7 +20,8 @@ from gaitspan.algos.networks import GaussianActor, polyak_update, project_catego
 from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
 from gaitspan.algos.symmetry import SymmetryAugmenter
-from gaitspan.train.runner import RunConfig, Runner
+from gaitspan.train.offpolicy_runner import OffPolicyRunner
+from gaitspan.train.runner_base import RunConfig
 
 SUPPORT = torch.linspace(-20.0, 20.0, 101)  # paper support: atoms 0.4 apart, atom 50 is 0
 pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
@@ -208,7 +209,7 @@ def test_fastsac_learns_point_mass_reaching(tmp_path):
     cfg = dataclasses.replace(
         fastsac_preset("cpu"), actor_hidden_dims=(64, 64), critic_hidden_dims=(128, 128), batch_size=512
     )
-    runner = Runner(PointMassReach(64), cfg, RunConfig(steps=800, seed=0, progress_bar=False), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(64), cfg, RunConfig(steps=800, seed=0, progress_bar=False), tmp_path)
     result = runner.learn()
     assert result.status == "steps" and result.global_step == 800
 

@@ -13,7 +13,8 @@ from torch import nn
 from gaitspan.algos.ppo import PPO, PPOConfig, gaussian_log_prob, ppo_preset
 from gaitspan.train.checkpoint import load_checkpoint, save_checkpoint
 from gaitspan.train.onpolicy_runner import OnPolicyRunner
-from gaitspan.train.runner import CHECKPOINT_NAME, RunConfig
+from gaitspan.train.checkpoint import CHECKPOINT_NAME
+from gaitspan.train.runner_base import RunConfig
 from gaitspan.train.hooks import TrainingHook
 
 

@@ -19,7 +19,8 @@ from gaitspan.rewards.manager import EpisodeSums, assemble_objective
 from gaitspan.train.hooks import TrainingHook
 from gaitspan.train.objective import ENV_REWARD_TERM, GrowthObjective
 from gaitspan.train.onpolicy_runner import OnPolicyRunner
-from gaitspan.train.runner import RunConfig, Runner
+from gaitspan.train.offpolicy_runner import OffPolicyRunner
+from gaitspan.train.runner_base import RunConfig
 
 # r_total per step (5 steps x 4 envs), recorded with the pre-refactor code (the env's reward, then
 # train.objective.SelfAnchorHook subtracting dt * L_SA) by `PYTHONPATH=tests python tests/train/test_objective.py`.
@@ -171,7 +172,7 @@ def test_both_runners_log_the_hooks_episode_terms(algo, tmp_path):
     if algo == "fastsac":
         cfg = dataclasses.replace(fastsac_preset("cpu"), actor_hidden_dims=(16,), critic_hidden_dims=(16,),
                                   batch_size=32)
-        runner = Runner(env, cfg, run_cfg, tmp_path, hook=hook)
+        runner = OffPolicyRunner(env, cfg, run_cfg, tmp_path, hook=hook)
     else:
         cfg = dataclasses.replace(ppo_preset("cpu"), num_steps_per_env=8, actor_hidden_dims=(16,),
                                   critic_hidden_dims=(16,))

@@ -25,7 +25,7 @@ from gaitspan.algos.replay import ReplayBuffer
 from gaitspan.config.env import EnvConfig
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.train.checkpoint import CorruptCheckpointError, load_checkpoint, save_checkpoint
-from gaitspan.train.runner import CHECKPOINT_NAME, REPLAY_NAME, RunConfig, Runner
+from gaitspan.train.offpolicy_runner import CHECKPOINT_NAME, REPLAY_NAME, OffPolicyRunner, RunConfig
 
 NUM_ENVS = 8
 HALF = 40  # steps before the interruption; the buffer (30 steps) has wrapped by then
@@ -85,13 +85,13 @@ def test_partly_filled_buffer_saves_only_its_filled_slots():
 def test_resumed_run_continues_like_one_continued_in_memory(tmp_path):
     cfg = tiny_cfg()
     # Reference: stopped at HALF and continued by the same objects (no checkpoint involved).
-    in_memory = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path / "a")
+    in_memory = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path / "a")
     in_memory.learn()
     in_memory.run_cfg.steps = 2 * HALF
     in_memory.learn()
-    # Stopped at HALF; a fresh Runner (as a new process would build) resumes from the files on disk.
-    Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path / "b").learn()
-    resumed = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path / "b")
+    # Stopped at HALF; a fresh OffPolicyRunner (as a new process would build) resumes from the files on disk.
+    OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path / "b").learn()
+    resumed = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path / "b")
     assert resumed.replay.step == HALF and resumed.global_step == HALF
     resumed.learn()
 
@@ -109,17 +109,17 @@ def test_resumed_run_continues_like_one_continued_in_memory(tmp_path):
 def test_resumed_rng_streams_match(tmp_path):
     """After resume the global RNGs continue where the saved run stopped (the checkpoint's own state)."""
     cfg = tiny_cfg()
-    first = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path)
+    first = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path)
     first.learn()
     expected = torch.rand(3)  # the next draws of the stopped run
-    Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path)
+    OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path)
     assert torch.equal(torch.rand(3), expected)
 
 
 @pytest.mark.parametrize("failing", ["buffer", "checkpoint"])
 def test_a_save_that_fails_midway_leaves_a_loadable_checkpoint(failing, tmp_path, monkeypatch, capsys):
     cfg = tiny_cfg()
-    runner = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path)
     runner.learn()
     saved = buffer_tensors(runner.replay)
     token = load_checkpoint(tmp_path / CHECKPOINT_NAME)["replay"]["token"]
@@ -142,7 +142,7 @@ def test_a_save_that_fails_midway_leaves_a_loadable_checkpoint(failing, tmp_path
     assert load_checkpoint(tmp_path / CHECKPOINT_NAME)["replay"]["token"] == token  # last.pt is the old one
 
     capsys.readouterr()
-    resumed = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path)
+    resumed = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path)
     assert resumed.global_step == HALF
     if failing == "buffer":  # the old pair is intact: the buffer comes back as it was at HALF
         assert resumed.replay.step == HALF
@@ -155,10 +155,10 @@ def test_a_save_that_fails_midway_leaves_a_loadable_checkpoint(failing, tmp_path
 
 def test_missing_buffer_file_refills_with_a_note(tmp_path, capsys):
     cfg = tiny_cfg()
-    Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path).learn()
+    OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=HALF), tmp_path).learn()
     (tmp_path / REPLAY_NAME).unlink()
     capsys.readouterr()
-    resumed = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path)
+    resumed = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=2 * HALF, resume=True), tmp_path)
     assert resumed.global_step == HALF and resumed.replay.step == 0
     out = capsys.readouterr().out
     assert "not found" in out and "the replay buffer refills" in out
@@ -167,7 +167,7 @@ def test_missing_buffer_file_refills_with_a_note(tmp_path, capsys):
 def test_checkpoint_missing_a_key_is_one_clear_error(tmp_path):
     save_checkpoint(tmp_path / CHECKPOINT_NAME, {"format": 1, "global_step": 3})
     with pytest.raises(CorruptCheckpointError, match=r"missing key 'agent'; pass --overwrite to start the run again"):
-        Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=10, resume=True), tmp_path)
+        OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=10, resume=True), tmp_path)
 
 
 # ------------------------------------------------------------------------------------------ the env's generator
@@ -222,7 +222,7 @@ def probe_actions(agent) -> torch.Tensor:
 
 def test_interrupted_and_resumed_run_ends_where_an_uninterrupted_one_does(tmp_path, capsys):
     """FastSAC on the point mass (32 envs, 64-64 networks, batch 256), 400 steps. Run A is never stopped;
-    at step 200 it writes its periodic checkpoint, and run B is a fresh Runner resuming from a copy of those
+    at step 200 it writes its periodic checkpoint, and run B is a fresh OffPolicyRunner resuming from a copy of those
     files, as if A had been killed right after that write. B's env restarts its episodes (learn() resets
     the env) and so draws other data: the two runs then drift apart as any two RL runs do, but far less
     than runs of other seeds. Measured over seeds 0-5 (1 thread), with the learning curve = mean return of
@@ -239,12 +239,12 @@ def test_interrupted_and_resumed_run_ends_where_an_uninterrupted_one_does(tmp_pa
     curves: dict[str, list[float]] = {"a": [], "b": []}
 
     def record(name: str):
-        def evaluate(runner: Runner) -> None:
+        def evaluate(runner: OffPolicyRunner) -> None:
             if runner.global_step > STEPS // 2 and runner.global_step % EVAL_EVERY == 0:
                 curves[name].append(deterministic_return(runner.agent))
         return evaluate
 
-    def killed_after_checkpoint(runner: Runner) -> None:
+    def killed_after_checkpoint(runner: OffPolicyRunner) -> None:
         if runner.global_step == STEPS // 2:  # where the periodic checkpoint writes, after a full step
             runner.save()
             (tmp_path / "b").mkdir()
@@ -252,12 +252,12 @@ def test_interrupted_and_resumed_run_ends_where_an_uninterrupted_one_does(tmp_pa
                 shutil.copy(tmp_path / "a" / name, tmp_path / "b" / name)
 
     config = RunConfig(steps=STEPS, seed=0, progress_bar=False, log_every_steps=100)
-    uninterrupted = Runner(PointMassReach(32), cfg, config, tmp_path / "a",
+    uninterrupted = OffPolicyRunner(PointMassReach(32), cfg, config, tmp_path / "a",
                            callbacks=[killed_after_checkpoint, record("a")])
     untrained = deterministic_return(uninterrupted.agent)
     uninterrupted.learn()
     capsys.readouterr()
-    resumed = Runner(PointMassReach(32), cfg, dataclasses.replace(config, resume=True), tmp_path / "b",
+    resumed = OffPolicyRunner(PointMassReach(32), cfg, dataclasses.replace(config, resume=True), tmp_path / "b",
                      callbacks=[record("b")])
     assert resumed.global_step == STEPS // 2 and "replay buffer restored" in capsys.readouterr().out
     resumed.learn()
@@ -277,13 +277,13 @@ import torch
 sys.path.insert(0, {tests!r})
 from toy_envs import PointMassReach
 from gaitspan.algos.fastsac import fastsac_preset
-from gaitspan.train.runner import RunConfig, Runner
+from gaitspan.train.offpolicy_runner import OffPolicyRunner, RunConfig
 torch.set_num_threads(1)
 steps, resume, folder = int(sys.argv[1]), sys.argv[2] == "resume", sys.argv[3]
 cfg = dataclasses.replace(fastsac_preset("cpu"), actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32),
                           batch_size=64, buffer_size_per_env=30)
 run = RunConfig(steps=steps, resume=resume, checkpoint_every_minutes=1 / 60, progress_bar=False)
-Runner(PointMassReach(8), cfg, run, folder).learn()
+OffPolicyRunner(PointMassReach(8), cfg, run, folder).learn()
 """.format(tests=str(Path(__file__).resolve().parents[1]))  # tests/, where toy_envs lives
 
 

@@ -1,4 +1,4 @@
-"""Runner: resume continues the run, NaN guard, atomic checkpoints, seeding, budgets, terminal bookkeeping."""
+"""OffPolicyRunner: resume continues the run, NaN guard, atomic checkpoints, seeding, budgets, terminal bookkeeping."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from toy_envs import PointMassReach
 import gaitspan.train.checkpoint as checkpoint_module
 from gaitspan.algos.fastsac import fastsac_preset
 from gaitspan.train.checkpoint import load_checkpoint, save_checkpoint
-from gaitspan.train.runner import (
+from gaitspan.train.offpolicy_runner import (
     CHECKPOINT_NAME,
     NAN_CHECKPOINT_NAME,
+    OffPolicyRunner,
     RunConfig,
-    Runner,
 )
 
 NUM_ENVS = 16
@@ -43,7 +43,7 @@ def updates_for(env_steps: int, cfg) -> int:
 
 def test_resume_continues_step_counter_optimizers_and_normalizers(tmp_path):
     cfg = tiny_cfg()
-    first = Runner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=120), tmp_path)
+    first = OffPolicyRunner(PointMassReach(NUM_ENVS), cfg, run_cfg(steps=120), tmp_path)
     result = first.learn()
     assert result.status == "steps" and result.global_step == 120
     saved = load_checkpoint(tmp_path / CHECKPOINT_NAME)
@@ -55,7 +55,7 @@ def test_resume_continues_step_counter_optimizers_and_normalizers(tmp_path):
     assert {"python", "numpy", "torch"} <= set(saved["rng"]) and saved["agent_cfg"]["batch_size"] == 64
 
     env = PointMassReach(NUM_ENVS)
-    second = Runner(env, cfg, run_cfg(steps=200, resume=True), tmp_path)
+    second = OffPolicyRunner(env, cfg, run_cfg(steps=200, resume=True), tmp_path)
     assert second.global_step == 120  # continued, not restarted
     torch.testing.assert_close(second.agent.actor.state_dict(), first.agent.actor.state_dict())
     result = second.learn()
@@ -71,13 +71,13 @@ def test_resume_continues_step_counter_optimizers_and_normalizers(tmp_path):
 
 
 def test_resume_without_checkpoint_starts_fresh(tmp_path):
-    runner = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=5, resume=True), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=5, resume=True), tmp_path)
     assert runner.global_step == 0 and runner.resumed_from is None
 
 
 def test_nan_observation_stops_cleanly_with_a_checkpoint(tmp_path, capsys):
     env = PointMassReach(NUM_ENVS, nan_at_step=30)
-    runner = Runner(env, tiny_cfg(), run_cfg(steps=100), tmp_path)
+    runner = OffPolicyRunner(env, tiny_cfg(), run_cfg(steps=100), tmp_path)
     result = runner.learn()
     assert result.status == "nan"
     assert result.global_step == 29  # the 30th step's data was rejected, not stored
@@ -90,7 +90,7 @@ def test_nan_observation_stops_cleanly_with_a_checkpoint(tmp_path, capsys):
 
 
 def test_nan_loss_stops_cleanly(tmp_path):
-    runner = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=100), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=100), tmp_path)
     runner.agent.train_step = lambda replay: {"critic_loss": torch.tensor(float("nan"))}
     result = runner.learn()
     assert result.status == "nan" and "losses" in result.message
@@ -119,7 +119,7 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
 
 def test_same_seed_same_run_different_seed_different_run(tmp_path):
     def train(seed: int, folder: str) -> dict:
-        runner = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=30, seed=seed), tmp_path / folder)
+        runner = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=30, seed=seed), tmp_path / folder)
         runner.learn()
         return runner.agent.actor.state_dict()
 
@@ -129,7 +129,7 @@ def test_same_seed_same_run_different_seed_different_run(tmp_path):
 
 
 def test_seconds_budget_and_timers(tmp_path):
-    runner = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0), tmp_path)
     result = runner.learn()
     assert result.status == "seconds" and result.global_step > 0
     assert 0.9 < runner.timers["loop"] < 5.0
@@ -140,7 +140,7 @@ def test_seconds_budget_and_timers(tmp_path):
 
 def test_time_outs_bootstrap_and_keep_the_pre_reset_observation(tmp_path):
     env = PointMassReach(NUM_ENVS, episode_length=5, random_start_progress=False)
-    runner = Runner(env, tiny_cfg(), run_cfg(steps=5), tmp_path)
+    runner = OffPolicyRunner(env, tiny_cfg(), run_cfg(steps=5), tmp_path)
     runner.learn()
     replay = runner.replay
     assert replay.terminals[:5].sum() == 0  # every env timed out at step 5: no terminal
@@ -150,7 +150,7 @@ def test_time_outs_bootstrap_and_keep_the_pre_reset_observation(tmp_path):
 
 
 def test_runner_logs_episode_info_and_losses(tmp_path):
-    runner = Runner(PointMassReach(NUM_ENVS, episode_length=20), tiny_cfg(), run_cfg(steps=60), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(NUM_ENVS, episode_length=20), tiny_cfg(), run_cfg(steps=60), tmp_path)
     runner.learn()
     log = runner.last_log
     for key in ("rollout/episode_return", "episode/final_distance", "episode/length", "train/critic_loss",
@@ -162,11 +162,11 @@ def test_runner_logs_episode_info_and_losses(tmp_path):
 
 def test_budget_is_required(tmp_path):
     with pytest.raises(ValueError):
-        Runner(PointMassReach(NUM_ENVS), tiny_cfg(), RunConfig(), tmp_path)
+        OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), RunConfig(), tmp_path)
 
 
 def test_periodic_checkpoints_follow_the_interval(tmp_path):
-    runner = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=12, checkpoint_every_minutes=0.0), tmp_path)
+    runner = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(steps=12, checkpoint_every_minutes=0.0), tmp_path)
     saved_steps = []
     real_save = runner.save
     runner.save = lambda path=None: saved_steps.append(runner.global_step) or real_save(path)
@@ -176,16 +176,16 @@ def test_periodic_checkpoints_follow_the_interval(tmp_path):
 
 
 def test_seconds_budget_counts_over_resumes(tmp_path):
-    first = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0), tmp_path)
+    first = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0), tmp_path)
     first.learn()
     steps_done = first.global_step
     # the same budget again: already spent, nothing more runs (a crash-resume finishes the same run)
-    again = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0, resume=True), tmp_path)
+    again = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=1.0, resume=True), tmp_path)
     result = again.learn()
     assert result.status == "seconds" and again.global_step == steps_done
     assert "already spent" in result.message
     # a larger budget trains on for the difference, and the curriculum progress continues from where it was
-    more = Runner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=2.0, resume=True), tmp_path)
+    more = OffPolicyRunner(PointMassReach(NUM_ENVS), tiny_cfg(), run_cfg(seconds=2.0, resume=True), tmp_path)
     assert 0.45 < more.training_progress(0.0) < 0.75
     more.learn()
     assert more.global_step > steps_done

@@ -2,7 +2,7 @@
 
 Each takes the method's resolved `Grow` config (the same preset, learner, envs, seed and budget as the
 GaitSpan ablations: `--preset cpu` trains all with PPO's `OnPolicyRunner`, `--preset paper` with FastSAC's
-`Runner`), then writes OUT/policy.pt (a plain-data 'baseline' or 'multi_experts' policy,
+`OffPolicyRunner`), then writes OUT/policy.pt (a plain-data 'baseline' or 'multi_experts' policy,
 `gaitspan.policies.baselines`).
 
 Objectives:
@@ -44,7 +44,7 @@ from gaitspan.robots import get_robot
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
 from gaitspan.train.grow import grow_env_config, learner, load_seed
-from gaitspan.train.runner import RunConfig, write_run_config
+from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.hooks import TrainingHook
 
 DEFAULT_LOG_STD_INIT = -2.5  # the middle of FastSAC's [-5, 0] log-std range, GaussianActor's initial value

@@ -23,7 +23,8 @@ from gaitspan.policies.gaitwave import MemoryConfig
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
 from gaitspan.train.objective import GrowthObjective
-from gaitspan.train.runner import RunConfig, Runner, write_run_config
+from gaitspan.train.offpolicy_runner import OffPolicyRunner
+from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.snapshots import write_snapshot
 
 __all__ = ["Grow", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed"]
@@ -85,7 +86,7 @@ def learner(cfg: Grow):
         agent_cfg.batch_size = cfg.batch_size
     if cfg.updates_per_step is not None:
         agent_cfg.num_updates_per_step = cfg.updates_per_step
-    return agent_cfg, Runner
+    return agent_cfg, OffPolicyRunner
 
 
 def run_grow(cfg: Grow) -> int:

@@ -1,9 +1,9 @@
 """On-policy training loop for PPO: collect `num_steps_per_env` steps from every env, then update.
 
-Same contract as `train.runner.Runner` (budgets in steps and/or seconds counted over resumes, curriculum
+Same contract as `train.offpolicy_runner.OffPolicyRunner` (budgets in steps and/or seconds counted over resumes, curriculum
 progress, hook, TensorBoard keys, timers, NaN guard, atomic `<log_dir>/last.pt`, resume). Checkpoints are
 taken between iterations, where the rollout storage is empty, so nothing but the env's physics state is
-lost on a resume; like Runner, every learn() call starts with env.reset(). Budgets are checked between
+lost on a resume; like OffPolicyRunner, every learn() call starts with env.reset(). Budgets are checked between
 iterations: a step budget may be overshot by up to num_steps_per_env - 1 steps. Single process only.
 """
 
@@ -25,10 +25,10 @@ from gaitspan.train.runner_base import RunConfig, RunnerBase, RunResult, done_fl
 class OnPolicyRunner(RunnerBase):
     """`OnPolicyRunner(env, ppo_cfg, run_cfg, log_dir, actor=None, hook=None).learn() -> RunResult`.
 
-    ``hook``: as Runner's (a `train.hooks.TrainingHook`); its ``on_step`` gets the actions the env executed (the
+    ``hook``: as OffPolicyRunner's (a `train.hooks.TrainingHook`); its ``on_step`` gets the actions the env executed (the
     sample clipped into the action box). Checkpoints: `train.checkpoint.RunCheckpoints` plus the iteration.
     ``auxiliary_loss``: added to PPO's loss; ``callbacks``: ``f(runner)`` after every iteration (a rollout and its
-    update), e.g. policy snapshots. The same contract as Runner's (`train.runner_base.RunnerBase`).
+    update), e.g. policy snapshots. The same contract as OffPolicyRunner's (`train.runner_base.RunnerBase`).
     """
 
     algo, log_prefix = "ppo", "[ppo-runner]"

@@ -1,14 +1,18 @@
 """What both runners share: the run's config and result, its clock, and `RunnerBase` (setup, budget check, NaN
 stop, a learn() call's scaffolding: env reset, TensorBoard logging, periodic checkpoints, progress bar, Ctrl-C,
-summary; save/resume from `train.checkpoint.RunCheckpoints`), plus the interval statistics they log and the
-per-step helpers (done flags, terminal observations). `train.runner.Runner` (FastSAC) and
-`train.onpolicy_runner.OnPolicyRunner` (PPO) build on it: their learn() is their algorithm's loop.
+summary; save/resume from `train.checkpoint.RunCheckpoints`), plus the interval statistics they log, the
+per-step helpers (done flags, terminal observations) and `write_run_config` (a run's config.json).
+`train.offpolicy_runner.OffPolicyRunner` (FastSAC) and `train.onpolicy_runner.OnPolicyRunner` (PPO) build on it:
+their learn() is their algorithm's loop.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import math
+import shlex
+import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass
@@ -46,6 +50,13 @@ class RunResult:
     global_step: int
     checkpoint: Path | None
     message: str
+
+
+def write_run_config(log_dir: Path, **sections) -> None:
+    """``<log_dir>/config.json``: the exact command line and every config of the run (rank 0 only)."""
+    if ddp.is_main():
+        payload = {"command": "gaitspan " + shlex.join(sys.argv[1:]), **sections}
+        (Path(log_dir) / "config.json").write_text(json.dumps(payload, indent=2, default=str))
 
 
 class RunClock:

@@ -18,7 +18,8 @@ from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
 from gaitspan.policies.seed import MLPSpec, SeedPolicy, save_seed_checkpoint
 from gaitspan.rewards.task import TaskRewardConfig
 from gaitspan.train import distributed as ddp
-from gaitspan.train.runner import RunConfig, Runner, write_run_config
+from gaitspan.train.offpolicy_runner import OffPolicyRunner
+from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.seed_training_config import TrainSeed
 
 
@@ -41,7 +42,7 @@ def train_seed(cfg: TrainSeed) -> int:
 
         runner = OnPolicyRunner(env, ppo_preset(cfg.preset), run_cfg, cfg.out)
     else:
-        runner = Runner(env, fastsac_preset(cfg.preset), run_cfg, cfg.out)
+        runner = OffPolicyRunner(env, fastsac_preset(cfg.preset), run_cfg, cfg.out)
     write_run_config(cfg.out, train_seed=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
                      learner=dataclasses.asdict(runner.agent_cfg))
     result = runner.learn()

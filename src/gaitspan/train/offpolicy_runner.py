@@ -20,9 +20,6 @@ resumed run ending where the uninterrupted one does, within noise).
 
 from __future__ import annotations
 
-import json
-import shlex
-import sys
 import time
 import uuid
 from pathlib import Path
@@ -43,14 +40,14 @@ from gaitspan.train.checkpoint import (
 )
 from gaitspan.train.runner_base import RunClock, RunConfig, RunnerBase, RunResult, done_flags, terminal_rows
 
-__all__ = ["CHECKPOINT_NAME", "NAN_CHECKPOINT_NAME", "REPLAY_NAME", "RunClock", "RunConfig", "RunResult", "Runner",
-           "write_run_config"]
+__all__ = ["CHECKPOINT_NAME", "NAN_CHECKPOINT_NAME", "REPLAY_NAME", "OffPolicyRunner", "RunClock", "RunConfig",
+           "RunResult"]
 
 REPLAY_NAME = "replay.pt"  # the replay buffer of last.pt, saved next to it
 
 
-class Runner(RunnerBase):
-    """`Runner(env, agent_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`."""
+class OffPolicyRunner(RunnerBase):
+    """`OffPolicyRunner(env, agent_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`."""
 
     def __init__(
         self, env: VecEnv, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
@@ -177,9 +174,3 @@ class Runner(RunnerBase):
         gap = max(ddp.max_divergence(m) for m in (self.agent.actor, self.agent.critic, self.agent.obs_normalizer))
         return f"; {ddp.world_size()} ranks, max parameter divergence {gap:.3g}"
 
-
-def write_run_config(log_dir: Path, **sections) -> None:
-    """``<log_dir>/config.json``: the exact command line and every config of the run (rank 0 only)."""
-    if ddp.is_main():
-        payload = {"command": "gaitspan " + shlex.join(sys.argv[1:]), **sections}
-        (Path(log_dir) / "config.json").write_text(json.dumps(payload, indent=2, default=str))
