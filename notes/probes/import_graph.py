@@ -219,7 +219,7 @@ def report(src: Path) -> dict[str, int]:
         for a, b, line in upward:
             print(f"    {a} (layer {layer(a)}) -> {b} (layer {layer(b)})  l.{line}")
     if by_kind[TYPE_ONLY]:
-        print(f"\ntype-only imports (not counted): " + ", ".join(f"{a} -> {b}" for a, b, _, _ in by_kind[TYPE_ONLY]))
+        print("\ntype-only imports (not counted): " + ", ".join(f"{a} -> {b}" for a, b, _, _ in by_kind[TYPE_ONLY]))
     print("\nsummary: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
     return counts
 

@@ -1,7 +1,9 @@
 """The ``gaitspan`` command: one entry point, subcommands over typed dataclass configs (tyro).
 
-Parsing imports neither torch nor MuJoCo: every command's options are light dataclasses (here, in
-``gaitspan.config`` and ``gaitspan.train.seed_training_config``) and each ``run()`` imports what it runs.
+Parsing imports neither torch nor MuJoCo: every command's options are light dataclasses (here and in
+``gaitspan.config``). Dispatch lives here (`dispatch`): grow, train-seed and compare are configs of
+``gaitspan.config`` run by the function it imports for them; the commands of this module run themselves (their
+``run()`` imports what it runs).
 Bad input ends with one line ``error: ...`` and exit code 2: tyro's own usage errors (reflowed from its
 box), values no run can use (``check_options``, before anything heavy is imported) and every GaitSpanError.
 """
@@ -29,8 +31,8 @@ from gaitspan.config.compare import Compare
 from gaitspan.config.eval import ReportConfig, SimVariantName, SweepConfig
 from gaitspan.config.grow import Grow
 from gaitspan.config.robots import RobotName
+from gaitspan.config.train_seed import TrainSeed
 from gaitspan.errors import GaitSpanError, input_file_problem
-from gaitspan.train.seed_training_config import TrainSeed
 
 
 class UsageError(GaitSpanError, ValueError):
@@ -552,15 +554,34 @@ def check_seed_first(cmd) -> None:
         released_seed(cmd.robot)  # NoSeedError names --seed-policy and train-seed
 
 
+def dispatch(cmd) -> int:
+    """Run a parsed command and return its exit code: `gaitspan.train.grow.grow_command` for grow,
+    `gaitspan.train.seed_training.train_seed` for train-seed, `gaitspan.eval.comparison.run_compare` for compare
+    (each imported only here, when it runs); the other commands are this module's and run themselves."""
+    if isinstance(cmd, Grow):
+        from gaitspan.train.grow import grow_command
+
+        return grow_command(cmd)
+    if isinstance(cmd, TrainSeed):
+        from gaitspan.train.seed_training import train_seed
+
+        return train_seed(cmd)
+    if isinstance(cmd, Compare):
+        from gaitspan.eval.comparison import run_compare
+
+        return run_compare(cmd)
+    return cmd.run()
+
+
 def run_command(cmd) -> int:
-    """cmd.run() with its --torch-threads applied; a training command first claims its --out (`gaitspan.run_folder`: refuses to mix runs, a
+    """`dispatch(cmd)` with its --torch-threads applied; a training command first claims its --out (`gaitspan.run_folder`: refuses to mix runs, a
     --resume without a checkpoint, a second process on the folder); rank 0 claims it for all ranks."""
     if isinstance(cmd, (Eval, Report, Play)) and cmd.torch_threads:  # training commands set their own
         import torch
 
         torch.set_num_threads(cmd.torch_threads)
     if not isinstance(cmd, TRAINING_COMMANDS) or int(os.environ.get("RANK", "0")) != 0:
-        return int(cmd.run() or 0)
+        return int(dispatch(cmd) or 0)
     from gaitspan.run_folder import claimed_run_folder, discarded_when_refused
 
     check_seed_first(cmd)
@@ -568,7 +589,7 @@ def run_command(cmd) -> int:
     with discarded_when_refused(cmd.out), claimed_run_folder(  # a seed refused at start leaves no empty run folder
             cmd.out, resume=cmd.resume, overwrite=cmd.overwrite, checkpoints=checkpoints,
             lock=not isinstance(cmd, Compare)):  # compare locks each method's folder
-        return int(cmd.run() or 0)
+        return int(dispatch(cmd) or 0)
 
 
 def main(argv: list[str] | None = None) -> int:

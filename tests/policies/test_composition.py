@@ -12,6 +12,7 @@ from gaitspan.config.grow import PRESETS, Grow, preset_help
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanPolicy, phase_schedule_weights
 from gaitspan.policies.gaitwave import CoefficientMemory, MemoryConfig
+from gaitspan.train.grow import grow_command
 from gaitspan.train.objective import GrowthObjective
 
 
@@ -207,4 +208,4 @@ def test_every_variant_trains_a_few_steps(variant, tmp_path):
     torch.set_num_threads(1)
     cfg = Grow(variant=variant, steps=4, seconds=None, envs=2, threads=1, actor_warmup_updates=2, summary=False,
                snapshot_minutes=0, checkpoint_minutes=100, out=tmp_path / variant)
-    assert cfg.run() == 0 and (tmp_path / variant / "policy.pt").exists()
+    assert grow_command(cfg) == 0 and (tmp_path / variant / "policy.pt").exists()

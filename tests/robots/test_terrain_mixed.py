@@ -10,6 +10,7 @@ import torch
 from gaitspan.config.grow import Grow
 from gaitspan.robots import build_model, get_robot
 from gaitspan.robots.model import FLOOR, mixed_heights
+from gaitspan.train.grow import grow_command
 
 
 @pytest.fixture(scope="module")
@@ -86,5 +87,5 @@ def test_grow_trains_on_mixed(tmp_path):
     torch.set_num_threads(1)
     run = Grow(terrain="mixed", steps=2, seconds=None, envs=2, threads=1, actor_warmup_updates=1, summary=False,
                snapshot_minutes=0, out=tmp_path)
-    assert run.run() == 0
+    assert grow_command(run) == 0
     assert json.loads((tmp_path / "config.json").read_text())["env"]["terrain"] == "mixed"  # the env got it

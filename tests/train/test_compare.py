@@ -244,7 +244,7 @@ def test_every_ablation_trains_something_different(tmp_path):
     import json
 
     from gaitspan.config.compare import GROW_FLAGS, SAME_RUN, Compare
-    from gaitspan.train.compare import grow_config
+    from gaitspan.train.comparison_runs import grow_config
     from gaitspan.train.grow import actor_config, grow_env_config
 
     cfg = Compare(steps=24, out=tmp_path)
@@ -268,7 +268,7 @@ def test_a_method_another_process_trains_is_skipped_not_mixed(tmp_path):
     """Two compare processes over one folder train different methods: each method folder has one owner."""
     from gaitspan.config.compare import Compare
     from gaitspan.run_folder import LOCK_NAME
-    from gaitspan.train.compare import train_method
+    from gaitspan.train.comparison_runs import train_method
 
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
@@ -291,8 +291,7 @@ def _fake_trainers(monkeypatch) -> dict:
     """Every trainer compare calls records the config it gets ({run folder name: (trainer, Grow)}) and writes
     a policy.pt as a run that reached its budget would (its train entry names the run's RNG seed)."""
     import gaitspan.train.amp as amp
-    import gaitspan.train.compare as compare
-    from gaitspan.config.grow import Grow
+    import gaitspan.train.comparison_runs as compare
 
     received: dict = {}
 
@@ -303,7 +302,7 @@ def _fake_trainers(monkeypatch) -> dict:
                               "algo": "ppo", "seed": grow.seed}}, grow.out / "policy.pt")
         return 0
 
-    monkeypatch.setattr(Grow, "run", lambda self: finish(self, "grow"))
+    monkeypatch.setattr(compare, "grow_command", lambda grow: finish(grow, "grow"))
     for name in ("train_scratch", "train_scratch_residual", "train_finetune"):
         monkeypatch.setattr(compare, name, lambda grow, name=name: finish(grow, name))
     monkeypatch.setattr(compare, "train_multi_experts", lambda grow, bands, weight: finish(grow, "train_multi_experts"))
@@ -317,7 +316,7 @@ def test_compare_options_reach_every_run_of_every_repeat(tmp_path, monkeypatch):
     budget mark; the seed itself is evaluated once, from --seed-policy."""
     from gaitspan.config.compare import Compare
     from gaitspan.run_folder import LOCK_NAME
-    from gaitspan.train.compare import run_name, schedule, train_method
+    from gaitspan.train.comparison_runs import run_name, schedule, train_method
 
     received = _fake_trainers(monkeypatch)
     seed = tmp_path / "my_seed.onnx"
@@ -363,7 +362,7 @@ def test_compare_options_reach_every_run_of_every_repeat(tmp_path, monkeypatch):
 def _fake_eval(monkeypatch) -> None:
     """compare's eval without rollouts: tracking error 0.1 (seed + 1) x speed for a trained run's policy, 0.05 x
     speed for the seed (an .onnx)."""
-    import gaitspan.eval.compare as results
+    import gaitspan.eval.comparison as results
 
     def evaluate(cfg, policy, cache_dir, progress=True):
         policy = Path(policy)

@@ -39,7 +39,7 @@ def test_the_exported_seed_acts_as_the_learners_deterministic_policy(algo, tmp_p
     from gaitspan.algos.ppo import PPO, ppo_preset
     from gaitspan.envs.locomotion import LocomotionEnv
     from gaitspan.train.seed_training import export_seed, seed_env_config
-    from gaitspan.train.seed_training_config import TrainSeed
+    from gaitspan.config.train_seed import TrainSeed
 
     env = LocomotionEnv(seed_env_config(TrainSeed(robot="k1_22dof", envs=4, threads=1)))
     torch.manual_seed(0)

@@ -1,8 +1,9 @@
 """`gaitspan compare`'s options and its method table: light (no torch, no MuJoCo), so the CLI parses fast.
 
 Every method is one name. The GaitSpan ablations are `gaitspan grow` flag sets (`GROW_FLAGS`); the baselines
-(`BASELINES`) are trained by ``gaitspan.train.baselines`` / ``gaitspan.train.amp``; the work of the command is
-``gaitspan.train.compare.run_compare`` and its results (summary.csv, figures, HTML) ``gaitspan.eval.compare``.
+(`BASELINES`) are trained by ``gaitspan.train.baselines`` / ``gaitspan.train.amp``. The command is
+``gaitspan.eval.comparison.run_compare``: each method's training run (``gaitspan.train.comparison_runs``), its
+evaluation and the results (summary.csv, figures, HTML).
 """
 
 from __future__ import annotations
@@ -168,8 +169,3 @@ class Compare:
     """Delete the comparison already in --out and start a new one (without it, an existing one is refused)."""
     out: Path = Path("runs/compare")
     """Comparison folder: one subfolder per method (and repeat), summary.csv, figures/, report.html."""
-
-    def run(self) -> int:
-        from gaitspan.train.compare import run_compare
-
-        return run_compare(self)

@@ -188,10 +188,3 @@ class Grow:
             notes.append(f"note: --preset paper: {cfg.steps:,} steps of {cfg.envs} envs, the paper's {family} training "
                          "iterations (--seconds or --steps to change)")
         return notes
-
-    def run(self) -> int:
-        from gaitspan.train.grow import run_grow
-
-        for note in self.preset_notes():
-            print(note, flush=True)
-        return run_grow(self.resolved())

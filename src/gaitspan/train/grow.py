@@ -27,7 +27,7 @@ from gaitspan.train.offpolicy_runner import OffPolicyRunner
 from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.snapshots import write_snapshot
 
-__all__ = ["Grow", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed"]
+__all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed"]
 
 
 def actor_config(cfg: Grow, residual_hidden_dims: tuple[int, ...]) -> GaitSpanActorConfig:
@@ -89,8 +89,17 @@ def learner(cfg: Grow):
     return agent_cfg, OffPolicyRunner
 
 
+def grow_command(cfg: Grow) -> int:
+    """`gaitspan grow` with ``cfg`` as parsed: prints the preset's notes (`Grow.preset_notes`), then
+    `run_grow(cfg.resolved())`; returns its exit code."""
+    for note in cfg.preset_notes():
+        print(note, flush=True)
+    return run_grow(cfg.resolved())
+
+
 def run_grow(cfg: Grow) -> int:
-    """Train; returns the exit code (1 if the NaN guard stopped the run)."""
+    """Train with a resolved config (`Grow.resolved`: preset values filled in) and write OUT/policy.pt; returns the
+    exit code: 0, 1 if the NaN guard stopped the run, 130 if it was interrupted (checkpoint and policy saved)."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     agent_cfg, runner_cls = learner(cfg)

@@ -20,7 +20,7 @@ from gaitspan.rewards.task import TaskRewardConfig
 from gaitspan.train import distributed as ddp
 from gaitspan.train.offpolicy_runner import OffPolicyRunner
 from gaitspan.train.runner_base import RunConfig, write_run_config
-from gaitspan.train.seed_training_config import TrainSeed
+from gaitspan.config.train_seed import TrainSeed
 
 
 DEFAULT_ENVS = {"fastsac": 128, "ppo": 256}

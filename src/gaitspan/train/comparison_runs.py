@@ -1,4 +1,5 @@
-"""`gaitspan compare`: train every method in turn at one budget (resumably), evaluate each, write the results.
+"""The training runs of `gaitspan compare`: every method in turn at one budget, resumably (the whole command,
+training then evaluation and results, is `gaitspan.eval.comparison.run_compare`).
 
 Per method, DIR/<method>/ holds its run (checkpoints, TensorBoard logs, config.json, policy.pt) and
 compare_budget.json, written when its training finished. A method whose policy.pt and budget mark cover the
@@ -15,13 +16,10 @@ repeat 0 first), so a comparison stopped part-way has its first repeats complete
 from __future__ import annotations
 
 import dataclasses
-import json
-import shlex
-import sys
 import time
 from pathlib import Path
 
-from gaitspan.config.compare import BASELINES, GROW_FLAGS, MULTI_EXPERT_BANDS, SAME_RUN, SEEDLESS, Compare
+from gaitspan.config.compare import GROW_FLAGS, MULTI_EXPERT_BANDS, SAME_RUN, SEEDLESS, Compare
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.errors import GaitSpanError
@@ -38,6 +36,7 @@ from gaitspan.train.baselines import (
     train_scratch,
     train_scratch_residual,
 )
+from gaitspan.train.grow import grow_command
 
 
 class CompareError(GaitSpanError, ValueError):
@@ -160,7 +159,7 @@ def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path) -> dict:
     out = grow.out
     start = time.perf_counter()
     if method in GROW_FLAGS:
-        code = grow.run()
+        code = grow_command(grow)
     elif method == "amp":
         from gaitspan.train.amp import AMPConfig, train_amp
 
@@ -173,7 +172,7 @@ def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path) -> dict:
         trainers = {"scratch": train_scratch, "scratch_residual": train_scratch_residual, "finetune": train_finetune}
         code = trainers[method](grow.resolved())
     if code == INTERRUPTED or (code == 0 and method != "multi_experts" and policy.is_file()
-                               and not budget_reached(_train_entry(policy), cfg.steps, cfg.budget_seconds)):
+                               and not budget_reached(train_entry(policy), cfg.steps, cfg.budget_seconds)):
         return {"policy": None, "status": "interrupted"}  # its run stopped before the budget: resume later
     if code != 0 or not policy.is_file():
         return {"policy": policy if policy.is_file() else None, "status": f"failed (exit code {code})"}
@@ -181,7 +180,9 @@ def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path) -> dict:
     return {"policy": policy, "status": f"trained ({time.perf_counter() - start:.0f} s this call)"}
 
 
-def _train_entry(policy: Path | None) -> dict:
+def train_entry(policy: Path | None) -> dict:
+    """The ``train`` entry of a policy file (global step, env steps, wall-clock, algo); {} for an ONNX file, a
+    missing or unreadable one, or one without it."""
     if policy is None or Path(policy).suffix != ".pt":
         return {}
     try:
@@ -189,72 +190,3 @@ def _train_entry(policy: Path | None) -> dict:
     except GaitSpanError:
         return {}
     return dict(payload.get("train") or {}) if isinstance(payload, dict) else {}
-
-
-def run_compare(cfg: Compare) -> int:
-    """Train, evaluate and report every method (and repeat); exit code 1 if any run failed (the others still
-    report)."""
-    from gaitspan.eval.compare import evaluate_method, write_compare_report, write_summary
-
-    check_compare(cfg)
-    methods = list(dict.fromkeys(cfg.methods))
-    unknown = [m for m in methods if m not in GROW_FLAGS and m not in BASELINES]
-    if unknown:
-        raise CompareError(f"unknown methods {unknown}")
-    check_seed(cfg)  # no seed for the robot, or one for another robot: one line before anything trains
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
-    command = "gaitspan " + shlex.join(sys.argv[1:])
-    runs: dict[str, list[dict]] = {}  # per method, one {'policy', 'status', 'repeat', 'seed', 'train'} per repeat
-    results: dict[str, list[dict]] = {}  # per method, one {'repeat', 'seed', 'metrics'} per evaluated repeat
-    plan = schedule(cfg)
-    for i, (method, repeat) in enumerate(plan):
-        seed = None if method == "seed" else repeat_seed(cfg, repeat)
-        label = method if cfg.repeats == 1 or seed is None else f"{method} repeat {repeat} (seed {seed})"
-        print(f"\n=== [{i + 1}/{len(plan)}] {label} ===")
-        run = train_method(cfg, method, repeat)
-        runs.setdefault(method, []).append(run)
-        print(f"[compare] {label}: {run['status']}")
-        run.update(repeat=repeat, seed=seed)
-        if run["status"] == "interrupted":
-            break  # Ctrl-C stopped its training: stop here, a later call resumes it
-        if run["policy"] is None:
-            continue
-        cache_dir = out / "seed" if method == "seed" else run_dir(cfg, method, repeat)
-        metrics, cached = evaluate_method(cfg, run["policy"], cache_dir)
-        results.setdefault(method, []).append({"repeat": repeat, "seed": seed, "metrics": metrics})
-        print(f"[compare] {label}: {'eval reused' if cached else 'evaluated'}")
-        run["train"] = _train_entry(run["policy"])
-        write_summary(out, results, cfg.repeats)  # partial results readable while later runs train
-    page = write_compare_report(cfg, runs, results, command)
-    record = {"command": command, "config": dataclasses.asdict(cfg), "methods": _run_records(cfg, runs)}
-    (out / "compare.json").write_text(json.dumps(record, indent=2, default=str))
-    print(f"\nwrote {out / 'summary.csv'}, {out / 'figures'} and {page}")
-    everything = [r for rs in runs.values() for r in rs]
-    if any(r["status"] == "interrupted" for r in everything):
-        print("[compare] interrupted: run the same command again to continue")
-        return INTERRUPTED
-    failed = [_run_label(cfg, m, r) for m, rs in runs.items() for r in rs
-              if r["policy"] is None or r["status"].startswith("failed")]
-    if failed:
-        print(f"[compare] failed: {', '.join(failed)}")
-    return 1 if failed else 0
-
-
-def _run_label(cfg: Compare, method: str, run: dict) -> str:
-    return method if cfg.repeats == 1 or run.get("seed") is None else f"{method} repeat {run['repeat']}"
-
-
-def _run_records(cfg: Compare, runs: dict[str, list[dict]]) -> dict[str, dict]:
-    """compare.json's methods: {method: {policy, status, train}} for one repeat (as before repeats existed),
-    {method: {'repeats': [{repeat, seed, policy, status, train}, ...]}} for several."""
-
-    def record(run: dict, keys: tuple[str, ...]) -> dict:
-        entry = {k: run[k] for k in keys if k in run}
-        entry["policy"] = None if run["policy"] is None else str(run["policy"])
-        return entry
-
-    if cfg.repeats == 1:
-        return {m: record(rs[0], ("policy", "status", "train")) for m, rs in runs.items()}
-    return {m: {"repeats": [record(r, ("repeat", "seed", "policy", "status", "train")) for r in rs]}
-            for m, rs in runs.items()}

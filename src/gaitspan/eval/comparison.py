@@ -1,4 +1,5 @@
-"""`gaitspan compare`'s results: one sweep per method (cached), summary.csv, the group figures, the HTML page.
+"""`gaitspan compare`: `run_compare` trains every method in turn (`gaitspan.train.comparison_runs`), evaluates
+each on one speed sweep (cached), and writes summary.csv, the group figures and the HTML page.
 
 Every method is evaluated in a fresh sweep env from the same eval seed, so all meet the same randomised robots
 and pushes. A method's sweep is cached in its run folder (compare_eval.json) with the sweep config and the
@@ -19,14 +20,27 @@ import html
 import json
 import math
 import re
+import shlex
+import sys
 from pathlib import Path
 
-from gaitspan.config.compare import GROUPS, METHOD_INFO, REFERENCE_METHOD, Compare
+from gaitspan.config.compare import BASELINES, GROUPS, GROW_FLAGS, METHOD_INFO, REFERENCE_METHOD, Compare
 from gaitspan.config.eval import IN_DISTRIBUTION_MAX, SweepConfig
 from gaitspan.config.grow import PRESETS
 from gaitspan.eval import figures
 from gaitspan.eval.report import CSS, _environment, _img, _num, _table
 from gaitspan.eval.sweep import _finite_or_null
+from gaitspan.train.baselines import INTERRUPTED
+from gaitspan.train.comparison_runs import (
+    CompareError,
+    check_compare,
+    check_seed,
+    repeat_seed,
+    run_dir,
+    schedule,
+    train_entry,
+    train_method,
+)
 
 SUMMARY_COLUMNS = ("tracking_error", "mean_flight_time", "fall_rate", "mean_power")
 STATISTICS = ("mean", "min", "max")  # summary.csv's columns per metric with several repeats
@@ -291,3 +305,71 @@ def write_compare_report(cfg: Compare, runs: dict[str, list[dict]], results: dic
     page = out / "report.html"
     page.write_text(render_compare_html(cfg, runs, shown, drawn, command))
     return page
+
+
+# ------------------------------------------------------------------------------------------ the command
+def run_compare(cfg: Compare) -> int:
+    """Train, evaluate and report every method (and repeat); exit code 1 if any run failed (the others still
+    report)."""
+    check_compare(cfg)
+    methods = list(dict.fromkeys(cfg.methods))
+    unknown = [m for m in methods if m not in GROW_FLAGS and m not in BASELINES]
+    if unknown:
+        raise CompareError(f"unknown methods {unknown}")
+    check_seed(cfg)  # no seed for the robot, or one for another robot: one line before anything trains
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    command = "gaitspan " + shlex.join(sys.argv[1:])
+    runs: dict[str, list[dict]] = {}  # per method, one {'policy', 'status', 'repeat', 'seed', 'train'} per repeat
+    results: dict[str, list[dict]] = {}  # per method, one {'repeat', 'seed', 'metrics'} per evaluated repeat
+    plan = schedule(cfg)
+    for i, (method, repeat) in enumerate(plan):
+        seed = None if method == "seed" else repeat_seed(cfg, repeat)
+        label = method if cfg.repeats == 1 or seed is None else f"{method} repeat {repeat} (seed {seed})"
+        print(f"\n=== [{i + 1}/{len(plan)}] {label} ===")
+        run = train_method(cfg, method, repeat)
+        runs.setdefault(method, []).append(run)
+        print(f"[compare] {label}: {run['status']}")
+        run.update(repeat=repeat, seed=seed)
+        if run["status"] == "interrupted":
+            break  # Ctrl-C stopped its training: stop here, a later call resumes it
+        if run["policy"] is None:
+            continue
+        cache_dir = out / "seed" if method == "seed" else run_dir(cfg, method, repeat)
+        metrics, cached = evaluate_method(cfg, run["policy"], cache_dir)
+        results.setdefault(method, []).append({"repeat": repeat, "seed": seed, "metrics": metrics})
+        print(f"[compare] {label}: {'eval reused' if cached else 'evaluated'}")
+        run["train"] = train_entry(run["policy"])
+        write_summary(out, results, cfg.repeats)  # partial results readable while later runs train
+    page = write_compare_report(cfg, runs, results, command)
+    record = {"command": command, "config": dataclasses.asdict(cfg), "methods": _run_records(cfg, runs)}
+    (out / "compare.json").write_text(json.dumps(record, indent=2, default=str))
+    print(f"\nwrote {out / 'summary.csv'}, {out / 'figures'} and {page}")
+    everything = [r for rs in runs.values() for r in rs]
+    if any(r["status"] == "interrupted" for r in everything):
+        print("[compare] interrupted: run the same command again to continue")
+        return INTERRUPTED
+    failed = [_run_label(cfg, m, r) for m, rs in runs.items() for r in rs
+              if r["policy"] is None or r["status"].startswith("failed")]
+    if failed:
+        print(f"[compare] failed: {', '.join(failed)}")
+    return 1 if failed else 0
+
+
+def _run_label(cfg: Compare, method: str, run: dict) -> str:
+    return method if cfg.repeats == 1 or run.get("seed") is None else f"{method} repeat {run['repeat']}"
+
+
+def _run_records(cfg: Compare, runs: dict[str, list[dict]]) -> dict[str, dict]:
+    """compare.json's methods: {method: {policy, status, train}} for one repeat (as before repeats existed),
+    {method: {'repeats': [{repeat, seed, policy, status, train}, ...]}} for several."""
+
+    def record(run: dict, keys: tuple[str, ...]) -> dict:
+        entry = {k: run[k] for k in keys if k in run}
+        entry["policy"] = None if run["policy"] is None else str(run["policy"])
+        return entry
+
+    if cfg.repeats == 1:
+        return {m: record(rs[0], ("policy", "status", "train")) for m, rs in runs.items()}
+    return {m: {"repeats": [record(r, ("repeat", "seed", "policy", "status", "train")) for r in rs]}
+            for m, rs in runs.items()}

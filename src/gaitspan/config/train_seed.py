@@ -1,4 +1,4 @@
-"""`gaitspan train-seed`'s options, importable without torch (the work is in ``gaitspan.train.seed_training``)."""
+"""`gaitspan train-seed`'s options, importable without torch (the work is `gaitspan.train.seed_training.train_seed`)."""
 
 from __future__ import annotations
 
@@ -50,8 +50,3 @@ class TrainSeed:
     """Minutes between checkpoints (written atomically)."""
     out: Path = Path("runs/seed")
     """Run folder: TensorBoard logs, checkpoints, config.json, seed.pt and seed.onnx."""
-
-    def run(self) -> int:
-        from gaitspan.train.seed_training import train_seed
-
-        return train_seed(self)
