@@ -178,10 +178,10 @@ def save_seed_checkpoint(
 ) -> Path:
     """Write a project seed: {'format', 'kind': 'seed', 'actor_state_dict', 'metadata' (incl. 'mlp'), 'obs_layout'},
     plain data only (read back with weights_only=True), atomically."""
-    from gaitspan.train.checkpoint import save_checkpoint
+    from gaitspan.safe_io import save_plain
 
     FrozenMLP(spec, actor_state_dict)  # validate before writing
-    return save_checkpoint(
+    return save_plain(
         path,
         {
             "format": CHECKPOINT_FORMAT,

@@ -9,37 +9,17 @@ import json
 import os
 import random
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from gaitspan.errors import GaitSpanError
-from gaitspan.safe_io import UnreadableFileError, check_plain, load_plain
+from gaitspan.safe_io import UnreadableFileError, load_plain
+from gaitspan.safe_io import save_plain as save_checkpoint  # the atomic plain-data writer, under its training name
 
 CHECKPOINT_NAME = "last.pt"
 NAN_CHECKPOINT_NAME = "nan_guard.pt"
-
-
-def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
-    """Write `state` with torch.save to a temporary file in the same folder, then os.replace it onto `path`.
-
-    A crash or an exception mid-write leaves any previous checkpoint at `path` untouched and no partial
-    file behind (the temporary file is removed). `state` must be plain data (checked first, TypeError).
-    """
-    check_plain(state, Path(path).name)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save(state, tmp_name)
-        os.replace(tmp_name, path)  # atomic on POSIX when on the same filesystem
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    return path
 
 
 class CorruptCheckpointError(GaitSpanError, ValueError):
@@ -113,10 +93,9 @@ def rng_state() -> dict:
 
 
 def set_rng_state(state: dict) -> None:
-    """Restore `rng_state()` (a converted older checkpoint's python state is still the plain tuple)."""
+    """Restore the python, numpy and torch (and CUDA, where saved and present) RNGs from `rng_state()`."""
     py = state["python"]
-    random.setstate((py["version"], tuple(py["state"]), py["gauss_next"]) if isinstance(py, dict) else
-                    (py[0], tuple(py[1]), py[2]))
+    random.setstate((py["version"], tuple(py["state"]), py["gauss_next"]))
     npy = state["numpy"]
     np.random.set_state((npy["bit_generator"], np.asarray(npy["key"].cpu().numpy(), dtype=np.uint32), npy["pos"],
                          npy["has_gauss"], npy["cached_gaussian"]))
