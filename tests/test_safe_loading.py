@@ -1,6 +1,6 @@
 """A shared policy file is data, never code: every entry point that reads a .pt refuses pickled objects with
-one `error:` line (rc 2), plain files round-trip, `gaitspan convert` rewrites old pickled files, and rejected
-files (missing keys, wrong kind, wrong robot) are one line each."""
+one `error:` line (rc 2), plain files round-trip, an old pickled file is refused, and rejected files (missing
+keys, wrong kind, wrong robot) are one line each."""
 
 from __future__ import annotations
 
@@ -73,15 +73,16 @@ def test_malicious_pickle_runs_nothing(name, tmp_path, run_gaitspan):
     assert not marker.exists(), f"{name} executed the pickled command"
     assert result.returncode == 2, result.stderr
     file = run / "last.pt" if "{run}" in ENTRY_POINTS[name] else evil
-    assert_one_error_line(result.stderr, str(file), "pickled objects", "posix.system", "gaitspan convert")
+    assert_one_error_line(result.stderr, str(file), "pickled objects", "posix.system", "can run code")
 
 
 def test_the_malicious_file_would_run_its_command(tmp_path):
-    """The fixture is really malicious: unpickling it creates the marker; `gaitspan convert` refuses it."""
+    """The fixture is really malicious: loading it as plain data refuses it, unpickling it creates the marker."""
     marker = tmp_path / "pwned"
     evil = write_malicious(tmp_path / "evil.pt", marker)
-    assert main(["convert", str(evil), str(tmp_path / "new.pt")]) == 2
-    assert not marker.exists() and not (tmp_path / "new.pt").exists()
+    with pytest.raises(OldFormatError):
+        load_plain(evil)
+    assert not marker.exists()
     torch.load(evil, weights_only=False)
     assert marker.exists()
 
@@ -134,38 +135,13 @@ def test_zoo_policies_are_plain_data(path):
     assert isinstance(torch.load(path, weights_only=True), dict)
 
 
-# ------------------------------------------------------------------------------------------ conversion
-def test_convert_rewrites_an_old_checkpoint_which_then_loads(tmp_path, capsys):
-    np.random.seed(5)
-    old_state = {"global_step": 7, "rng": {"numpy": np.random.get_state(), "python": random.getstate(),
-                                           "torch": torch.get_rng_state()},
-                 "mean": np.arange(3.0), "count": np.int64(4), "cfg": {"out": Path("runs/x")}}
-    expected = np.random.standard_normal(2)
+def test_a_pickled_old_checkpoint_is_refused_in_one_line(tmp_path):
+    """What the first sessions wrote (numpy RNG states, paths pickled): refused, naming the file and what it
+    pickles; nothing is unpickled."""
     old = tmp_path / "old.pt"
-    torch.save(old_state, old)
-    with pytest.raises(OldFormatError, match=rf"{old}.*numpy.*gaitspan convert {old}"):
+    torch.save({"global_step": 7, "rng": {"numpy": np.random.get_state()}, "cfg": {"out": Path("runs/x")}}, old)
+    with pytest.raises(OldFormatError, match=rf"{old} holds pickled objects .*numpy"):
         load_checkpoint(old)
-    assert main(["convert", str(old), str(tmp_path / "new.pt")]) == 0
-    new = load_checkpoint(tmp_path / "new.pt")
-    assert new["global_step"] == 7 and new["count"] == 4 and new["cfg"]["out"] == "runs/x"
-    assert torch.equal(new["mean"], torch.arange(3.0, dtype=torch.float64))
-    set_rng_state(new["rng"])
-    np.testing.assert_array_equal(np.random.standard_normal(2), expected)
-
-
-def test_convert_an_old_seed_policy_in_place(tmp_path):
-    path, obs = tiny_seed(tmp_path)
-    reference = SeedPolicy.from_checkpoint(path)(obs)
-    payload = torch.load(path, weights_only=True)
-    payload["metadata"]["kd"] = np.array([0.5, 0.5, 0.5])  # what an old writer could have stored
-    torch.save(payload, path)
-    with pytest.raises(OldFormatError):
-        SeedPolicy.from_checkpoint(path)
-    assert main(["convert", str(path), str(path)]) == 0
-    converted = SeedPolicy.from_checkpoint(path)
-    assert converted.metadata.kd == (0.5, 0.5, 0.5)
-    assert torch.equal(converted(obs), reference)
-    assert isinstance(load_plain(path), dict)
 
 
 # ------------------------------------------------------------------------------------------ rejected files

@@ -88,7 +88,7 @@ def cases(f: dict[str, Path], seed: Path, tmp: Path) -> list[tuple[str, list[str
         ("truncated .pt", ["eval", "--policy", str(f["truncated"])]),
         ("random bytes .pt", ["eval", "--policy", str(f["random"])]),
         ("empty .pt", ["export", "--policy", str(f["empty"]), "--out", str(tmp / "x.onnx")]),
-        ("plain pickle .pt", ["convert", str(f["pickle"]), str(tmp / "new.pt")]),
+        ("plain pickle .pt", ["eval", "--policy", str(f["pickle"])]),
         ("text named .onnx", ["eval", "--policy", str(f["text_onnx"])]),
         ("truncated .onnx seed", ["grow", "--seed-policy", str(f["truncated_onnx"]), *QUICK, "--out", str(tmp / "g")]),
         ("folder as policy", ["eval", "--policy", str(f["folder"])]),

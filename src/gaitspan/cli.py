@@ -249,23 +249,6 @@ class Curve:
         return 0
 
 
-@dataclass
-class Convert:
-    """Rewrite an old policy or checkpoint .pt (numpy arrays, paths) as plain data. Reads OLD with only those
-    data types allowed, so a file that pickles anything else (code) is refused, never run."""
-
-    old: Annotated[Path, Positional, tyro.conf.arg(metavar="OLD.pt")]
-    """The file to convert."""
-    new: Annotated[Path, Positional, tyro.conf.arg(metavar="NEW.pt")]
-    """Where to write it (may be OLD.pt)."""
-
-    def run(self) -> int:
-        from gaitspan.safe_io import convert_file
-
-        print(f"wrote {convert_file(self.old, self.new)} (loads with weights_only=True)")
-        return 0
-
-
 SUBCOMMANDS = {
     "assets": Assets,
     "robots": Robots,
@@ -276,7 +259,6 @@ SUBCOMMANDS = {
     "play": Play,
     "export": Export,
     "curve": Curve,
-    "convert": Convert,  # old pickled .pt -> plain data
     "compare": Compare,  # every method at one budget: summary.csv, figures, report
 }
 
@@ -348,7 +330,7 @@ POSITIVE = {"envs", "num-envs", "steps", "seconds", "ramp-seconds", "contact-win
             "max-speed", "width", "height", "fps"}
 NON_NEGATIVE = {"warmup", "threads", "torch-threads", "snapshot-minutes"}
 NON_EMPTY = {"policy", "speeds"}
-INPUT_FILES = {"policy", "seed-policy", "old"}
+INPUT_FILES = {"policy", "seed-policy"}
 INPUT_DIRS = {"log-dir"}
 SPEED_LISTS = {"speeds", "terrain-speeds"}
 MAX_COMMAND_SPEED = 6.0  # m/s: no humanoid here runs faster; beyond the trained range a speed is OOD, not refused

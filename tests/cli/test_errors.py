@@ -128,8 +128,6 @@ FILE_CASES = [
     ("eval-folder", ["eval", "--policy", "{folder.pt}"], ["folder.pt is a folder, not a file"]),
     ("eval-run-folder", ["eval", "--policy", "{run}"], ["is a folder, not a file: pass", "policy.pt"]),
     ("export-truncated-pt", ["export", "--policy", "{truncated.pt}", "--out", "{tmp}/x.onnx"], ["truncated"]),
-    ("convert-random-pt", ["convert", "{random.pt}", "{tmp}/new.pt"], ["random.pt", "not a torch file"]),
-    ("convert-folder", ["convert", "{folder.pt}", "{tmp}/new.pt"], ["folder.pt is a folder"]),
     ("grow-seed-folder", ["grow", "--seed-policy", "{folder.pt}", *QUICK, "--out", "{tmp}/g"], ["is a folder"]),
     ("grow-seed-truncated-onnx", ["grow", "--seed-policy", "{truncated.onnx}", *QUICK, "--out", "{tmp}/g"],
      ["truncated.onnx", "corrupt or truncated"]),

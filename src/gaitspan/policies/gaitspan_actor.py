@@ -49,9 +49,6 @@ VARIANTS = ("gaitspan", "vanilla", "single_scale_16", "global", "hard_partition"
 COMPOSITIONS = ("additive", "normalised")
 _VARIANT_MEMORY = {"single_scale_16": dict(resolutions=(16,)), "global": dict(resolutions=(1,)),
                    "hard_partition": dict(resolutions=(8,), retrieval="hard")}
-# Values a config saved before a field existed had in effect (old checkpoints load as they were trained).
-_LEGACY_FIELDS = {"composition": "normalised", "residual_range_run": None}
-_LEGACY_MEMORY_FIELDS = {"resolution_weights": "constant", "retrieval": "softmax"}
 
 
 def phase_schedule_weights(speed: torch.Tensor, scales: tuple[float, ...], walk_speed: float = 1.0,
@@ -120,10 +117,9 @@ class GaitSpanActorConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> GaitSpanActorConfig:
-        data = {**_LEGACY_FIELDS, **dict(data)}
-        if data.get("variant") == "single_scale":
-            data["variant"] = "single_scale_16"
-        memory = {**_LEGACY_MEMORY_FIELDS, **dict(data.pop("memory", {}))}
+        """The config `to_dict` wrote (lists back to tuples); a missing field takes its default here."""
+        data = dict(data)
+        memory = dict(data.pop("memory", {}))
         memory = MemoryConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in memory.items()})
         data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**data, memory=memory)
@@ -181,8 +177,6 @@ class GaitSpanActor(nn.Module):
         self.residual = GaussianActor(
             obs_dim + action_dim, action_dim, cfg.residual_hidden_dims, cfg.layer_norm, cfg.log_std_min, cfg.log_std_max
         )  # zero mean head: a = a_wave at start
-        # The residual's squashed Gaussian spans +-r(v) around a_wave (forward_parts' residual_scale).
-        self.residual_scale = None if cfg.residual_range is None else torch.full((action_dim,), cfg.residual_range)
         if cfg.residual_log_std_init is not None:
             unit = 2 * (cfg.residual_log_std_init - cfg.log_std_min) / (cfg.log_std_max - cfg.log_std_min) - 1
             with torch.no_grad():

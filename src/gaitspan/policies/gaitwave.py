@@ -52,8 +52,6 @@ class MemoryConfig:
     init_output_weight_scale: float = 1e-2  # last layer ~ U(+-scale / sqrt(fan_in)): alpha starts ~ constant
 
     def __post_init__(self) -> None:
-        if self.retrieval == "soft":  # the first sessions' name of the softmax retrieval (old checkpoints)
-            self.retrieval = "softmax"
         if self.retrieval not in RETRIEVALS:
             raise ValueError(f"unknown memory retrieval {self.retrieval!r} (choose from {', '.join(RETRIEVALS)})")
         if self.resolution_weights not in ("head", "constant"):
