@@ -266,13 +266,6 @@ SUBCOMMANDS = {
 # ----------------------------------------------------------------------------- results folders
 
 
-def results_dir(kind: str, out: Path | None, policies: list[tuple[str, Path]], marker: str, overwrite: bool) -> Path:
-    """`results_path`, created and checked writable (before any work)."""
-    from gaitspan.run_folder import ensure_writable
-
-    return ensure_writable(results_path(kind, out, policies, marker, overwrite))
-
-
 def results_path(kind: str, out: Path | None, policies: list[tuple[str, Path]], marker: str, overwrite: bool) -> Path:
     """``out``, unless it holds earlier results (``marker``) and ``overwrite`` is off; by default a new folder
     ``{kind}-DATE-TIME`` next to the first policy, unless that would put it into a git work tree unignored (a zoo

@@ -90,16 +90,23 @@ def test_check_options_accepts_defaults_and_rejects_what_no_run_can_use(tmp_path
             cli.check_options(cmd)
 
 
+def results_dir(kind: str, out, policies, marker: str, overwrite: bool) -> Path:
+    """`cli.results_path`, created and checked writable, as eval and report make it before any work."""
+    from gaitspan.run_folder import ensure_writable
+
+    return ensure_writable(cli.results_path(kind, out, policies, marker, overwrite))
+
+
 def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     run = tmp_path / "run"
     run.mkdir()
     policy = run / "policy.pt"
     policy.write_bytes(b"")
-    first = cli.results_dir("eval", None, [("grown", policy)], "metrics.json", overwrite=False)
+    first = results_dir("eval", None, [("grown", policy)], "metrics.json", overwrite=False)
     assert first.parent == run and first.name.startswith("eval-")
     assert first.is_dir()  # created (and checked writable) before any work
-    second = cli.results_dir("eval", None, [("grown", policy)], "metrics.json", overwrite=False)
+    second = results_dir("eval", None, [("grown", policy)], "metrics.json", overwrite=False)
     assert second != first and second.parent == run
     # an asset (a released seed under GAITSPAN_ASSETS) is not written next to: a timestamped folder under out/
     assets = tmp_path / "assets"
@@ -107,19 +114,19 @@ def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch
     seed = assets / "seeds" / "s.onnx"
     seed.write_bytes(b"")
     monkeypatch.setenv("GAITSPAN_ASSETS", str(assets))
-    assert cli.results_dir("eval", None, [("s", seed)], "metrics.json", False).parent == Path("out")
+    assert results_dir("eval", None, [("s", seed)], "metrics.json", False).parent == Path("out")
     # a policy git tracks (a zoo entry) is not written next to either: results stay out of the repository
     tracked = tmp_path / "repo" / "zoo" / "policy.pt"
     tracked.parent.mkdir(parents=True)
     tracked.write_bytes(b"")
     subprocess.run(["git", "init", "-q", str(tmp_path / "repo")], check=True)
     subprocess.run(["git", "-C", str(tmp_path / "repo"), "add", "zoo/policy.pt"], check=True)
-    assert cli.results_dir("eval", None, [("z", tracked)], "metrics.json", False).parent == Path("out")
+    assert results_dir("eval", None, [("z", tracked)], "metrics.json", False).parent == Path("out")
     # an explicit --out holding results is kept unless --overwrite
     (first / "metrics.json").write_text("{}")
     with pytest.raises(cli.UsageError, match="--overwrite"):
-        cli.results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=False)
-    assert cli.results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=True) == first
+        results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=False)
+    assert results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=True) == first
 
 
 def test_results_never_land_unignored_in_a_git_work_tree(tmp_path, monkeypatch):
@@ -134,8 +141,8 @@ def test_results_never_land_unignored_in_a_git_work_tree(tmp_path, monkeypatch):
     ignored, untracked = repo / "runs" / "a" / "policy.pt", repo / "zoo" / "new.pt"
     ignored.write_bytes(b"")
     untracked.write_bytes(b"")
-    assert cli.results_dir("eval", None, [("g", ignored)], "metrics.json", False).parent == ignored.parent
-    assert cli.results_dir("report", None, [("n", untracked)], "report.html", False).parent == Path("out")
+    assert results_dir("eval", None, [("g", ignored)], "metrics.json", False).parent == ignored.parent
+    assert results_dir("report", None, [("n", untracked)], "report.html", False).parent == Path("out")
     # the repository's own out/ is git-ignored
     root = Path(__file__).resolve().parents[2]
     done = subprocess.run(["git", "-C", str(root), "check-ignore", "-q", "out/eval-x"], capture_output=True)

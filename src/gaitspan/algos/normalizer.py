@@ -44,7 +44,3 @@ class EmpiricalNormalizer(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return ((x - self.mean) / (self.std + self.eps)).clamp(-self.clip, self.clip)
-
-    def denormalize(self, y: torch.Tensor) -> torch.Tensor:
-        """Inverse of `forward` for unclipped values (e.g. a composed actor that needs raw observations)."""
-        return y * (self.std + self.eps) + self.mean

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import torch
 
-from gaitspan.algos.fastsac import FastSAC, fastsac_preset
+from gaitspan.algos.fastsac import fastsac_preset
 from gaitspan.algos.networks import GaussianActor
 from gaitspan.envs.commands import CommandConfig
 from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
