@@ -18,6 +18,7 @@ from pathlib import Path
 import torch
 
 from gaitspan.algos.fastsac import fastsac_preset
+from gaitspan.log import show_messages
 from gaitspan.train.offpolicy_runner import OffPolicyRunner
 from gaitspan.train.runner_base import RunConfig
 
@@ -43,6 +44,7 @@ def make_env(name: str, num_envs: int, device: str):
 
 
 def main() -> None:
+    show_messages()  # the runner's lines, as `gaitspan` prints them
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="toy")
     parser.add_argument("--preset", default="cpu", choices=["cpu", "paper"])

@@ -17,6 +17,7 @@ from gaitspan.assets import MissingAssetError, assets_root, find_asset
 from gaitspan.config.grow import Grow
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
+from gaitspan.log import show_messages
 from gaitspan.policies.gaitspan_actor import GaitSpanActor
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train.grow import actor_config, grow_env_config, load_seed
@@ -66,6 +67,13 @@ def pytest_runtest_call(item):
         return (yield)
     except MissingAssetError:
         pytest.skip(SKIP_REASON)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def library_messages_on_stdout():
+    """The library's progress and diagnostic messages (logging) print on stdout, as the gaitspan command sets them
+    up, so tests read them where a user sees them."""
+    show_messages()
 
 
 @pytest.fixture

@@ -18,7 +18,7 @@ cycles (up to 50 per component) and, for the second graph, the function-level ed
 (b) Upward imports: a module of a lower layer importing one of a higher layer. Layers, lowest first (a module's
 layer is that of its first name below ``gaitspan``):
 
-    0  errors, safe_io, assets, run_folder, gaitspan/__init__   utilities every layer may use
+    0  errors, safe_io, assets, run_folder, log, gaitspan/__init__   utilities every layer may use
     1  config                                                   light dataclasses of the CLI (no torch, no MuJoCo)
     2  robots, sim                                              models and physics backends
     3  rewards, envs                                            reward terms and the batched envs
@@ -41,7 +41,7 @@ from collections import defaultdict
 from pathlib import Path
 
 LAYERS: dict[str, int] = {
-    "errors": 0, "safe_io": 0, "assets": 0, "run_folder": 0, "": 0,
+    "errors": 0, "safe_io": 0, "assets": 0, "run_folder": 0, "log": 0, "": 0,
     "config": 1,
     "robots": 2, "sim": 2,
     "rewards": 3, "envs": 3,

@@ -23,6 +23,8 @@ from urllib.parse import urlparse
 
 from gaitspan.errors import GaitSpanError
 
+log = logging.getLogger(__name__)
+
 ENV_ROOT = "GAITSPAN_ASSETS"
 ENV_URL = "GAITSPAN_ASSETS_URL"  # a mirror serving the assets tree, used instead of the upstream URLs
 ENV_AUTO_DOWNLOAD = "GAITSPAN_AUTO_DOWNLOAD"  # "0": never download on first use
@@ -153,7 +155,7 @@ def find_asset(relpath: str | os.PathLike) -> Path:
         gaps.append(gap)
     if os.environ.get(ENV_AUTO_DOWNLOAD, "1") != "0" and ENV_ROOT not in os.environ and rel in manifest():
         # A user with no assets setting gets them fetched into the cache on first use (pinned, sha256-checked).
-        print(f"[assets] {rel} not found; downloading it into {cache_dir()} (set {ENV_AUTO_DOWNLOAD}=0 to disable)")
+        log.info(f"[assets] {rel} not found; downloading it into {cache_dir()} (set {ENV_AUTO_DOWNLOAD}=0 to disable)")
         download(only=[rel])
         return find_asset_offline(rel)
     # Report the gap of the folder that came closest (holds the file itself, lacks a mesh) before any other.

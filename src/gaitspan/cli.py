@@ -33,6 +33,7 @@ from gaitspan.config.grow import Grow
 from gaitspan.config.robots import RobotName
 from gaitspan.config.train_seed import TrainSeed
 from gaitspan.errors import GaitSpanError, input_file_problem
+from gaitspan.log import show_messages
 
 
 class UsageError(GaitSpanError, ValueError):
@@ -568,6 +569,10 @@ def run_command(cmd) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``gaitspan`` command: parse ``argv`` (default sys.argv[1:]), check, run; returns the exit code (0, 1 a
+    run that failed, 2 bad input in one ``error:`` line, 130 interrupted). The library's messages print on stdout
+    (`gaitspan.log.show_messages`)."""
+    show_messages()
     try:
         cmd = parse(argv)
     except SystemExit as exit_:

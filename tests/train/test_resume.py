@@ -277,7 +277,9 @@ import torch
 sys.path.insert(0, {tests!r})
 from toy_envs import PointMassReach
 from gaitspan.algos.fastsac import fastsac_preset
+from gaitspan.log import show_messages
 from gaitspan.train.offpolicy_runner import OffPolicyRunner, RunConfig
+show_messages()
 torch.set_num_threads(1)
 steps, resume, folder = int(sys.argv[1]), sys.argv[2] == "resume", sys.argv[3]
 cfg = dataclasses.replace(fastsac_preset("cpu"), actor_hidden_dims=(32, 32), critic_hidden_dims=(32, 32),

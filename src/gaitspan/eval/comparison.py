@@ -18,6 +18,7 @@ import dataclasses
 import datetime
 import html
 import json
+import logging
 import math
 import re
 import shlex
@@ -41,6 +42,8 @@ from gaitspan.train.comparison_runs import (
     train_entry,
     train_method,
 )
+
+log = logging.getLogger(__name__)
 
 SUMMARY_COLUMNS = ("tracking_error", "mean_flight_time", "fall_rate", "mean_power")
 STATISTICS = ("mean", "min", "max")  # summary.csv's columns per metric with several repeats
@@ -326,10 +329,10 @@ def run_compare(cfg: Compare) -> int:
     for i, (method, repeat) in enumerate(plan):
         seed = None if method == "seed" else repeat_seed(cfg, repeat)
         label = method if cfg.repeats == 1 or seed is None else f"{method} repeat {repeat} (seed {seed})"
-        print(f"\n=== [{i + 1}/{len(plan)}] {label} ===")
+        log.info(f"\n=== [{i + 1}/{len(plan)}] {label} ===")
         run = train_method(cfg, method, repeat)
         runs.setdefault(method, []).append(run)
-        print(f"[compare] {label}: {run['status']}")
+        log.info(f"[compare] {label}: {run['status']}")
         run.update(repeat=repeat, seed=seed)
         if run["status"] == "interrupted":
             break  # Ctrl-C stopped its training: stop here, a later call resumes it
@@ -338,7 +341,7 @@ def run_compare(cfg: Compare) -> int:
         cache_dir = out / "seed" if method == "seed" else run_dir(cfg, method, repeat)
         metrics, cached = evaluate_method(cfg, run["policy"], cache_dir)
         results.setdefault(method, []).append({"repeat": repeat, "seed": seed, "metrics": metrics})
-        print(f"[compare] {label}: {'eval reused' if cached else 'evaluated'}")
+        log.info(f"[compare] {label}: {'eval reused' if cached else 'evaluated'}")
         run["train"] = train_entry(run["policy"])
         write_summary(out, results, cfg.repeats)  # partial results readable while later runs train
     page = write_compare_report(cfg, runs, results, command)
@@ -347,12 +350,12 @@ def run_compare(cfg: Compare) -> int:
     print(f"\nwrote {out / 'summary.csv'}, {out / 'figures'} and {page}")
     everything = [r for rs in runs.values() for r in rs]
     if any(r["status"] == "interrupted" for r in everything):
-        print("[compare] interrupted: run the same command again to continue")
+        log.warning("[compare] interrupted: run the same command again to continue")
         return INTERRUPTED
     failed = [_run_label(cfg, m, r) for m, rs in runs.items() for r in rs
               if r["policy"] is None or r["status"].startswith("failed")]
     if failed:
-        print(f"[compare] failed: {', '.join(failed)}")
+        log.warning(f"[compare] failed: {', '.join(failed)}")
     return 1 if failed else 0
 
 

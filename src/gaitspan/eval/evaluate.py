@@ -5,6 +5,7 @@ policy (``extras.json`` and foot / contact figures)."""
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 from gaitspan.config.eval import SweepConfig
@@ -14,6 +15,8 @@ from gaitspan.eval.sim2sim import format_side_by_side, get_variant, run_sim2sim
 from gaitspan.eval.sweep import format_table, run_sweep, sweep_env, write_metrics
 from gaitspan.eval.terrain import format_terrain_table, parse_terrain, run_terrain_table
 from gaitspan.policies.loading import load_policy
+
+log = logging.getLogger(__name__)
 
 
 def run_eval(
@@ -29,7 +32,7 @@ def run_eval(
     sweeps, loaded = {}, {}
     for name, path in policies:
         loaded[name] = policy = load_policy(path, env)
-        print(f"evaluating {name} ({path}) on {cfg.robot}: speeds {list(cfg.speeds)}, {cfg.envs_per_speed} envs each")
+        log.info(f"evaluating {name} ({path}) on {cfg.robot}: speeds {list(cfg.speeds)}, {cfg.envs_per_speed} envs each")
         sweeps[name] = run_sweep(policy, cfg, env=env, progress=progress)["metrics"]
     metrics_path = write_metrics(out_dir, sweeps, cfg, command)
     print(format_table(sweeps))

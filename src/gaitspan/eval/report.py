@@ -10,6 +10,7 @@ import dataclasses
 import datetime
 import html
 import json
+import logging
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
@@ -32,6 +33,8 @@ from gaitspan.eval.sweep import (
 )
 from gaitspan.eval.terrain import parse_terrain, run_terrain_table
 
+log = logging.getLogger(__name__)
+
 if TYPE_CHECKING:
     import torch
 
@@ -51,9 +54,9 @@ def evaluate(policies: list[tuple[str, Path]], cfg: ReportConfig, progress: bool
     out: dict = {}
     for name, path in policies:
         policy = load_policy(path, env)
-        print(f"[{name}] speed sweep {list(sw.speeds)} x {sw.envs_per_speed} envs, {sw.seconds:g} s")
+        log.info(f"[{name}] speed sweep {list(sw.speeds)} x {sw.envs_per_speed} envs, {sw.seconds:g} s")
         sweep = run_sweep(policy, sw, env=env, progress=progress)
-        print(f"[{name}] ramp 0 -> {cfg.ramp_to:g} m/s over {cfg.ramp_seconds:g} s")
+        log.info(f"[{name}] ramp 0 -> {cfg.ramp_to:g} m/s over {cfg.ramp_seconds:g} s")
         ramp_cfg = RampConfig(robot=sw.robot, end_speed=cfg.ramp_to, seconds=cfg.ramp_seconds, nthread=sw.nthread,
                               seed=sw.seed, backend=sw.backend)
         ramp = run_ramp(policy, ramp_cfg, progress=progress)
@@ -62,11 +65,11 @@ def evaluate(policies: list[tuple[str, Path]], cfg: ReportConfig, progress: bool
         flat = {s: sweep["metrics"][s] for s in sub} if set(sub) <= set(sweep["metrics"]) else None
         sub_sweep = dataclasses.replace(sw, speeds=sub)
         if cfg.terrains:
-            print(f"[{name}] terrains {list(cfg.terrains)} at {list(sub)} m/s")
+            log.info(f"[{name}] terrains {list(cfg.terrains)} at {list(sub)} m/s")
             terrains = tuple(parse_terrain(t) for t in cfg.terrains)
             entry["terrain"] = run_terrain_table(policy, sub_sweep, terrains, baseline=flat, progress=progress)
         if cfg.sim2sim:
-            print(f"[{name}] sim2sim {list(cfg.sim2sim)} at {list(sub)} m/s")
+            log.info(f"[{name}] sim2sim {list(cfg.sim2sim)} at {list(sub)} m/s")
             entry["sim2sim"] = run_sim2sim(policy, sub_sweep, cfg.sim2sim, baseline=flat, progress=progress)
         out[name] = entry
     return out

@@ -17,6 +17,7 @@ randomization config, so they hold across resets with randomization on or off.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from dataclasses import dataclass
 from typing import Callable, Mapping
@@ -31,6 +32,8 @@ from gaitspan.errors import GaitSpanError
 from gaitspan.eval.sweep import SweepConfig, run_sweep, sweep_env
 from gaitspan.robots import RobotSpec, build_spec, get_robot
 from gaitspan.robots.model import FLOOR, compile_with_home, rough_heights
+
+log = logging.getLogger(__name__)
 
 KINDS = ("flat", "rough", "slope", "friction", "push")
 DEFAULT_TERRAINS = ("flat", "rough:0.02", "rough:0.04", "rough:0.06", "slope:5", "slope:10", "friction:0.3", "push:0.6")
@@ -177,7 +180,7 @@ def run_terrain_table(
         env, run_cfg = terrain_env(cfg, terrain)
         out[terrain.name] = run_sweep(policy, run_cfg, env=env, progress=progress)["metrics"]
         if progress:
-            print(f"  terrain {terrain.name}: done")
+            log.info(f"  terrain {terrain.name}: done")
     return out
 
 

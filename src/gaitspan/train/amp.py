@@ -20,6 +20,7 @@ command range (no H-SLIP, GaitSpan's own term).
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,6 +36,8 @@ from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
 from gaitspan.train.grow import grow_env_config, load_seed
 from gaitspan.train.hooks import TrainingHook
+
+log = logging.getLogger(__name__)
 
 REFERENCE_FILE = "amp_reference.pt"
 
@@ -93,7 +96,7 @@ def reference_pairs(cfg: Grow, amp: AMPConfig) -> torch.Tensor:
         raise RuntimeError("the seed's reference rollouts left no transitions: record longer (amp_reference_seconds)")
     save_checkpoint(path, {"pairs": pairs.cpu(), "source": "seed rollouts", "seconds": amp.reference_seconds,
                            "envs": amp.reference_envs, "max_speed": amp.reference_max_speed})
-    print(f"[amp] recorded {len(pairs)} reference transitions of the seed into {path}")
+    log.info(f"[amp] recorded {len(pairs)} reference transitions of the seed into {path}")
     return pairs
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 from pathlib import Path
 
 import torch
@@ -46,6 +47,8 @@ from gaitspan.train.checkpoint import save_checkpoint
 from gaitspan.train.grow import grow_env_config, learner, load_seed
 from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.hooks import TrainingHook
+
+log = logging.getLogger(__name__)
 
 DEFAULT_LOG_STD_INIT = -2.5  # the middle of FastSAC's [-5, 0] log-std range, GaussianActor's initial value
 
@@ -171,7 +174,7 @@ def train_multi_experts(cfg: Grow, bands: tuple[tuple[float, float], ...], energ
     for k, band in enumerate(bands):
         expert = dataclasses.replace(cfg, out=cfg.out / f"expert_{k}", steps=steps, seconds=seconds)
         if not budget_spent(expert.out, steps, seconds):
-            print(f"[multi_experts] expert {k}: forward speed {band[0]:g}-{band[1]:g} m/s")
+            log.info(f"[multi_experts] expert {k}: forward speed {band[0]:g}-{band[1]:g} m/s")
             env = LocomotionEnv(band_env_config(expert, band))
             code = train_actor(env, expert, f"multi_experts/expert_{k}", hook=EnergyPenalty(env, energy_weight))
             if code:

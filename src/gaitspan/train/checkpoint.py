@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import random
 import re
@@ -17,6 +18,8 @@ import torch
 from gaitspan.errors import GaitSpanError
 from gaitspan.safe_io import UnreadableFileError, load_plain
 from gaitspan.safe_io import save_plain as save_checkpoint  # the atomic plain-data writer, under its training name
+
+log = logging.getLogger(__name__)
 
 CHECKPOINT_NAME = "last.pt"
 NAN_CHECKPOINT_NAME = "nan_guard.pt"
@@ -157,7 +160,7 @@ class RunCheckpoints:
     def _resume(self) -> None:
         path = self.checkpoint_path
         if not path.exists():
-            print(f"{self.log_prefix} resume: no checkpoint at {path}, starting a fresh run")
+            log.info(f"{self.log_prefix} resume: no checkpoint at {path}, starting a fresh run")
             return
         state = load_checkpoint(path, map_location=self.device)
         algo = state.get("algo", "fastsac")
@@ -181,4 +184,4 @@ class RunCheckpoints:
             raise CorruptCheckpointError(f"checkpoint {path} does not fit this run ({mismatch_words(err)}); "
                                          f"{RESTART_HINT}") from None
         self.resumed_from = path
-        print(f"{self.log_prefix} resumed from {path} at global step {self.global_step}")
+        log.info(f"{self.log_prefix} resumed from {path} at global step {self.global_step}")

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 from pathlib import Path
 
@@ -26,6 +27,8 @@ from gaitspan.train.objective import GrowthObjective
 from gaitspan.train.offpolicy_runner import OffPolicyRunner
 from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.snapshots import write_snapshot
+
+log = logging.getLogger(__name__)
 
 __all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed"]
 
@@ -93,7 +96,7 @@ def grow_command(cfg: Grow) -> int:
     """`gaitspan grow` with ``cfg`` as parsed: prints the preset's notes (`Grow.preset_notes`), then
     `run_grow(cfg.resolved())`; returns its exit code."""
     for note in cfg.preset_notes():
-        print(note, flush=True)
+        log.info(note)
     return run_grow(cfg.resolved())
 
 

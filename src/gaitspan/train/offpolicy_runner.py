@@ -20,6 +20,7 @@ resumed run ending where the uninterrupted one does, within noise).
 
 from __future__ import annotations
 
+import logging
 import time
 import uuid
 from pathlib import Path
@@ -39,6 +40,8 @@ from gaitspan.train.checkpoint import (
     seed_everything,
 )
 from gaitspan.train.runner_base import RunClock, RunConfig, RunnerBase, RunResult, done_flags, terminal_rows
+
+log = logging.getLogger(__name__)
 
 __all__ = ["CHECKPOINT_NAME", "NAN_CHECKPOINT_NAME", "REPLAY_NAME", "OffPolicyRunner", "RunClock", "RunConfig",
            "RunResult"]
@@ -103,7 +106,7 @@ class OffPolicyRunner(RunnerBase):
     def _resume_replay(self, saved: dict | None) -> None:
         """The buffer last.pt names, if replay.pt still matches it; otherwise a note, and the buffer refills."""
         def refill(why: str) -> None:
-            print(f"[runner] note: {why}: the replay buffer refills "
+            log.warning(f"[runner] note: {why}: the replay buffer refills "
                   f"(updates restart after {self.agent_cfg.learning_starts} steps)")
 
         if self.distributed or not saved:
@@ -119,7 +122,7 @@ class OffPolicyRunner(RunnerBase):
             self.replay.load_state_dict(data["buffer"])
         except (KeyError, ValueError) as err:
             return refill(f"{self.replay_path} does not fit this run ({mismatch_words(err)})")
-        print(f"[runner] replay buffer restored from {self.replay_path} ({len(self.replay)} transitions)")
+        log.info(f"[runner] replay buffer restored from {self.replay_path} ({len(self.replay)} transitions)")
 
     def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
         """Normaliser statistics over every rank's observations, so the ranks' normalisers stay identical."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import shlex
 import sys
@@ -25,6 +26,8 @@ from tqdm import tqdm
 from gaitspan.train import distributed as ddp
 from gaitspan.train.checkpoint import NAN_CHECKPOINT_NAME, RunCheckpoints
 from gaitspan.train.hooks import TrainingHook
+
+log = logging.getLogger(__name__)
 
 TIMERS = ("env", "act", "update", "hook", "other")  # the loop's timed phases; "loop" times the whole loop
 
@@ -151,7 +154,7 @@ class RunnerBase(RunClock, RunCheckpoints):
         if self.run_cfg.resume:
             self._resume()
         elif self.checkpoint_path.exists():
-            print(f"{self.log_prefix} note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
+            log.warning(f"{self.log_prefix} note: {self.checkpoint_path} exists and will be overwritten (resume=False)")
 
     def _observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
         """Feed the agent's observation normalisers."""
@@ -187,7 +190,7 @@ class RunnerBase(RunClock, RunCheckpoints):
             f"{self.log_prefix} NaN guard: non-finite {what} at global step {self.global_step}; "
             f"saved {path} and stopped (last good checkpoint: {last_good})"
         )
-        print(message)
+        log.warning(message)
         return RunResult("nan", self.global_step, path, message)
 
     # ---------------------------------------------------------------- a learn() call
@@ -217,7 +220,7 @@ class RunnerBase(RunClock, RunCheckpoints):
             path = self.save()
             message = f"{self.log_prefix} interrupted; saved {path}"
             run.result = RunResult("interrupted", self.global_step, path, message)
-            print(run.result.message)
+            log.warning(run.result.message)
         finally:
             run.bar.close()
             writer.close()
@@ -276,7 +279,7 @@ class RunnerBase(RunClock, RunCheckpoints):
             message += " (the budget was already spent: pass a larger --seconds/--steps to train on)"
         message += self._finish_note()
         if ddp.is_main():
-            print(message)
+            log.info(message)
         return RunResult(run.reason, self.global_step, path, message)
 
     def _finish_note(self) -> str:
