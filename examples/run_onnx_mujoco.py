@@ -16,6 +16,8 @@ robot is actuated.
 
     python examples/run_onnx_mujoco.py POLICY.onnx --model MODEL.xml --speed 0.5 --seconds 20
 
+(onnxruntime comes with the test extra, ``pip install -e ".[test]"``, or on its own: ``pip install onnxruntime``.)
+
 prints the mean forward velocity (root frame) after the warm-up and whether the robot fell.
 """
 
