@@ -46,6 +46,7 @@ class AssetChecksumError(AssetDownloadError):
 
 @dataclass(frozen=True)
 class Asset:
+    """One file of the assets tree: where it goes, where it comes from (a pinned URL) and its sha256."""
     relpath: str  # posix path inside an assets folder, e.g. "robots/unitree_g1/g1_29dof.xml"
     url: str  # upstream raw URL at a pinned commit
     sha256: str

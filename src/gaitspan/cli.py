@@ -56,6 +56,7 @@ class Assets:
     """Mirror serving the assets tree (default: the pinned upstream sources)."""
 
     def run(self) -> int:
+        """Show or download the assets; returns the exit code."""
         from gaitspan.assets import assets_main
 
         if self.base_url:
@@ -68,6 +69,7 @@ class Robots:
     """Print the five embodiments: DoF, mass, foot bodies, source model."""
 
     def run(self) -> int:
+        """Print the robots table; returns 0."""
         from gaitspan.robots.model import robots_table
 
         print(robots_table())
@@ -100,6 +102,7 @@ class Eval:
     """Replace the results already in --out."""
 
     def run(self) -> int:
+        """Check the policy files, make the results folder, run the sweeps (`eval.evaluate.run_eval`); returns 0."""
         from gaitspan.eval.evaluate import run_eval
         from gaitspan.policies.loading import check_policy_files, parse_policy_args
         from gaitspan.run_folder import discarded_when_refused, ensure_writable
@@ -139,6 +142,7 @@ class Report:
         return dataclasses.replace(self, report=self.report.profiled())
 
     def run(self) -> int:
+        """Check the policies and terrains, make the results folder, write the report page; returns 0."""
         from gaitspan.eval.report import write_report
         from gaitspan.eval.terrain import parse_terrain
         from gaitspan.policies.loading import check_policy_files, parse_policy_args
@@ -190,6 +194,7 @@ class Play:
     """Video file to write."""
 
     def run(self) -> int:
+        """Record the speed ramp of one policy and write the mp4; returns 0."""
         from gaitspan.eval.ramp import RampConfig, parse_ramp
         from gaitspan.eval.terrain import parse_terrain
         from gaitspan.eval.video import VideoConfig, record_ramp, write_mp4
@@ -226,6 +231,7 @@ class Export:
     """ONNX file to write."""
 
     def run(self) -> int:
+        """Write the policy as one ONNX graph with metadata; returns 0."""
         from gaitspan.policies.export import export_policy
 
         print(f"wrote {export_policy(self.policy, self.robot, self.out)}")
@@ -244,6 +250,7 @@ class Curve:
     """Output folder (default: LOG_DIR/curves)."""
 
     def run(self) -> int:
+        """Write the run's learning curves (PNG/PDF + CSV); returns 0."""
         from gaitspan.eval.figures import write_learning_curves
 
         write_learning_curves(self.log_dir, self.tags, self.out or self.log_dir / "curves")

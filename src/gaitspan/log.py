@@ -25,11 +25,12 @@ class StdoutHandler(logging.StreamHandler):
 
     @property
     def stream(self):
+        """The live sys.stdout."""
         return sys.stdout
 
     @stream.setter
-    def stream(self, value) -> None:  # StreamHandler.__init__ assigns it; the live sys.stdout is used instead
-        pass
+    def stream(self, value) -> None:
+        """Ignored (StreamHandler.__init__ assigns it): the live sys.stdout is used instead."""
 
 
 def show_messages(level: int = logging.INFO) -> logging.Logger:

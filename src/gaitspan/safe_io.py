@@ -31,7 +31,7 @@ class UnreadableFileError(GaitSpanError, ValueError):
 
 
 class OldFormatError(GaitSpanError, ValueError):
-    """A file that holds pickled objects (the first sessions' format, or a foreign file): not loaded, since
+    """A file that holds pickled objects (an older GaitSpan format, or a foreign file): not loaded, since
     unpickling it could run code."""
 
 

@@ -177,6 +177,8 @@ class FastSAC:
                    auxiliary_loss)
 
     def make_replay_buffer(self, num_envs: int) -> ReplayBuffer:
+        """A `ReplayBuffer` of ``buffer_size_per_env`` steps for ``num_envs`` envs, sized to this agent, on its
+        device."""
         return ReplayBuffer(
             num_envs, self.cfg.buffer_size_per_env, self.num_obs, self.num_priv_obs, self.num_actions, self.device
         )
@@ -326,6 +328,8 @@ class FastSAC:
 
     # ---------------------------------------------------------------- state
     def state_dict(self) -> dict:
+        """Plain-data state for checkpoints: networks, target critics, normalisers, log alpha, optimisers and the
+        update count."""
         return {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
@@ -340,6 +344,7 @@ class FastSAC:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict`'s output."""
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.target_critic.load_state_dict(state["target_critic"])

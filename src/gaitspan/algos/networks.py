@@ -76,6 +76,7 @@ class GaussianActor(nn.Module):
             nn.init.zeros_(head.bias)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean, log_std)``, (N, A) each, for normalised observations; log_std lies in [log_std_min, log_std_max]."""
         features = self.trunk(obs)
         mean = self.mean_head(features)
         unit = torch.tanh(self.log_std_head(features))  # smooth bound, no dead gradient like clamp

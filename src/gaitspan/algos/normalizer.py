@@ -22,10 +22,12 @@ class EmpiricalNormalizer(nn.Module):
 
     @property
     def std(self) -> torch.Tensor:
+        """Running standard deviation, sqrt(var)."""
         return self.var.sqrt()
 
     @torch.no_grad()
     def update(self, x: torch.Tensor) -> None:
+        """Merge the rows of ``x`` (any leading shape, last axis ``size``) into the running mean and variance."""
         x = x.reshape(-1, self.mean.shape[0]).float()
         batch_count = x.shape[0]
         if batch_count == 0:
@@ -43,4 +45,5 @@ class EmpiricalNormalizer(nn.Module):
         self.count.add_(batch_count)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(x - mean) / (std + eps), clipped to [-clip, clip]."""
         return ((x - self.mean) / (self.std + self.eps)).clamp(-self.clip, self.clip)

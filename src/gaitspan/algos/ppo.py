@@ -89,6 +89,7 @@ class PPOConfig:
 
     @property
     def uses_symmetry(self) -> bool:
+        """Whether either symmetry extension (augmentation or the mirror loss) is on."""
         return self.symmetry_augmentation or self.symmetry_loss_coef > 0
 
 
@@ -119,6 +120,7 @@ class RolloutStorage:
         self.num_steps, self.num_envs, self.step = t, n, 0
 
     def add(self, **values: torch.Tensor) -> None:
+        """Store one step's fields (each (N, ...)) at the next time index; RuntimeError when the rollout is full."""
         if self.step >= self.num_steps:
             raise RuntimeError("rollout storage is full: call update() (it clears the storage)")
         for name, value in values.items():
@@ -126,6 +128,7 @@ class RolloutStorage:
         self.step += 1
 
     def clear(self) -> None:
+        """Start the next rollout (the tensors are overwritten, not freed)."""
         self.step = 0
 
     def flat(self) -> dict[str, torch.Tensor]:
@@ -185,6 +188,7 @@ class PPO:
     @classmethod
     def from_env(cls, env: VecEnv, cfg: PPOConfig, actor: nn.Module | None = None,
                  auxiliary_loss: nn.Module | None = None) -> PPO:
+        """Build from the env's sizes, device and action box; the env is the mirror when symmetry is on."""
         low, high = env.action_bounds
         mirror = env if cfg.uses_symmetry else None
         return cls(env.num_obs, env.num_privileged_obs, env.num_actions, env.num_envs, cfg, env.device, low, high,
@@ -192,9 +196,11 @@ class PPO:
 
     # ---------------------------------------------------------------- policy
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        """Actor observations (N, num_obs) through the running normaliser (unchanged when normalisation is off)."""
         return self.obs_normalizer(obs) if self.cfg.obs_normalization else obs
 
     def normalize_priv(self, priv: torch.Tensor) -> torch.Tensor:
+        """Privileged observations through their running normaliser (unchanged when normalisation is off)."""
         return self.priv_obs_normalizer(priv) if self.cfg.obs_normalization else priv
 
     def _distribution_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor):
@@ -220,6 +226,7 @@ class PPO:
         return self._distribution_parts(obs_norm, obs_raw)[:2]
 
     def clip_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """``actions`` clipped into the action box [action_low, action_high], elementwise."""
         return torch.maximum(torch.minimum(actions, self.action_high), self.action_low)
 
     @torch.no_grad()
@@ -252,6 +259,7 @@ class PPO:
 
     @torch.no_grad()
     def observe(self, obs: torch.Tensor, priv: torch.Tensor) -> None:
+        """Update the running normalisers with freshly collected (raw) observations."""
         if self.cfg.obs_normalization:
             self.obs_normalizer.update(obs)
             self.priv_obs_normalizer.update(priv)
@@ -367,6 +375,7 @@ class PPO:
 
     # ---------------------------------------------------------------- state
     def state_dict(self) -> dict:
+        """Plain-data state for checkpoints: networks, noise std, normalisers, optimiser, learning rate, step count."""
         return {
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "noise_log_std": self.noise_log_std.detach().clone(),
@@ -377,6 +386,7 @@ class PPO:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict`'s output (the optimiser's learning rate set to the saved one)."""
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         with torch.no_grad():

@@ -24,14 +24,17 @@ class TransitionBatch:
         return self.rewards.shape[0]
 
     def map(self, fn) -> TransitionBatch:
+        """A batch with ``fn`` applied to every field."""
         return TransitionBatch(**{f.name: fn(getattr(self, f.name)) for f in fields(self)})
 
     def split(self, num_chunks: int) -> list[TransitionBatch]:
+        """``num_chunks`` consecutive batches of len // num_chunks rows each (a remainder is dropped)."""
         chunk = len(self) // num_chunks
         return [self.map(lambda t, i=i: t[i * chunk : (i + 1) * chunk]) for i in range(num_chunks)]
 
     @staticmethod
     def cat(batches: list[TransitionBatch]) -> TransitionBatch:
+        """The batches' rows concatenated field by field."""
         return TransitionBatch(
             **{f.name: torch.cat([getattr(b, f.name) for b in batches], dim=0) for f in fields(TransitionBatch)}
         )
@@ -82,6 +85,7 @@ class ReplayBuffer:
         next_obs: torch.Tensor,
         next_priv_obs: torch.Tensor,
     ) -> None:
+        """Store one step of every env (each tensor (N, ...); ``terminals`` bool or float) over the oldest slot."""
         slot = self.step % self.capacity
         self.obs[slot] = obs
         self.priv_obs[slot] = priv_obs

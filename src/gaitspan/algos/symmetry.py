@@ -30,6 +30,7 @@ class SymmetryAugmenter:
         return cls(env.mirror_obs, env.mirror_priv_obs, env.mirror_actions)
 
     def mirror(self, batch: TransitionBatch) -> TransitionBatch:
+        """The batch's left/right mirror image (rewards and terminals unchanged)."""
         return TransitionBatch(
             obs=self.mirror_obs(batch.obs),
             priv_obs=self.mirror_priv_obs(batch.priv_obs),

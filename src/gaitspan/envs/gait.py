@@ -20,6 +20,8 @@ PHASE_OFFSET = (0.0, math.pi)
 
 
 class GaitClock:
+    """Per-env gait clock: unwrapped cycles advanced by dt / period each control step, held at 0 while the
+    command is a stand (|command| < STANDING_THRESHOLD); `phase` gives the (left, right) phases, pi apart."""
     def __init__(self, num_envs: int, dt: float, device, period: float = 1.0):
         self.dt = dt
         self.offset = torch.tensor(PHASE_OFFSET, device=device)
@@ -34,6 +36,7 @@ class GaitClock:
         return torch.where(self.standing[:, None], torch.full_like(moving, math.pi), moving)
 
     def reset(self, ids: torch.Tensor, command: torch.Tensor) -> None:
+        """Restart the clocks of ``ids`` at cycle 0, standing where their (N, 3) ``command`` is a stand."""
         self.cycles[ids] = 0.0
         self.standing[ids] = torch.linalg.norm(command[ids], dim=1) < STANDING_THRESHOLD
 

@@ -131,14 +131,17 @@ class LocomotionEnv:
     # ---------------------------------------------------------------- state views
     @property
     def num_obs(self) -> int:
+        """Width of the actor observation (seed layout, wave_phase block if any); `obs_blocks` names its slices."""
         return self.obs_blocks.num_obs
 
     @property
     def num_privileged_obs(self) -> int:
+        """Width of the critic's observation: the actor observation followed by `PRIVILEGED_TERMS`."""
         return self.obs_blocks.num_privileged_obs
 
     @property
     def root_quat(self) -> torch.Tensor:
+        """(N, 4) live root orientation, wxyz (a view of the backend's qpos)."""
         return self.sim.qpos[:, 3:7]
 
     def _kinematics(self) -> dict[str, torch.Tensor]:
@@ -183,6 +186,10 @@ class LocomotionEnv:
 
     # ---------------------------------------------------------------- reset
     def reset_all(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reset every env (randomised physics, joints, commands, gait clocks; reward sums cleared).
+
+        Returns ``(obs, priv)``: the actor observation (N, num_obs) and the privileged one (N, num_privileged_obs),
+        float32 on the env's device. `reset` is the same method (the `VecEnv` name)."""
         self._reset(torch.arange(self.num_envs))
         self.rewards.reset()
         self.tracking_error_sum.zero_()
@@ -244,6 +251,17 @@ class LocomotionEnv:
 
     # ---------------------------------------------------------------- step
     def step(self, actions: torch.Tensor):
+        """Apply ``actions`` (N, A) raw policy outputs for one control step (cfg.control_dt, 20 ms) and return
+        ``(obs, priv, reward, done, info)``.
+
+        The actions are clipped to +-100, delayed one step where the randomisation says so, and become PD targets
+        default_pose + dof_bias + action_scale * a; the physics runs ``cfg.substeps`` steps. The reward (N,) is the
+        env's `rewards.manager.RewardManager` total (task table + H-SLIP, weight x dt x gate per term). ``done`` (N,)
+        bool: fell (base below ``min_base_height_frac`` of its target height, or tilted past ``max_tilt_cos``) or timed
+        out. Envs that are done are reset before returning, so ``obs``/``priv`` are post-reset. ``info`` holds
+        "time_outs" and "fell" (N,) bool, "reward_terms" {name: (N,)} (unless rewards are clipped at zero),
+        "step_state" (the pre-reset dof_pos, dof_vel, projected_gravity, gait_phase the objective reads) and, when an
+        env ended, "observations_next" (the pre-reset obs, priv of all N rows) and "episode" {name: float}."""
         a = actions.detach().to(self.device, torch.float32).clamp(-100.0, 100.0)
         self.last_actions = self.actions
         delayed = self.rand.action_delay.bool()[:, None]
@@ -328,6 +346,7 @@ class LocomotionEnv:
 
     # ---------------------------------------------------------------- symmetry
     def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        """Left/right mirror image of actor observations (N, num_obs): seed layout and wave_phase block."""
         blocks = self.obs_blocks
         seed_part = self.layout.mirror(obs[:, blocks.seed], self.mirror_perm, self.mirror_sign)
         if not self.cfg.wave_scales:
@@ -335,6 +354,7 @@ class LocomotionEnv:
         return torch.cat([seed_part, mirror_wave_phase_features(obs[:, blocks.wave_phase])], dim=1)
 
     def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
+        """Mirror image of privileged observations: the actor part, lateral velocity negated, foot contacts swapped."""
         blocks = self.obs_blocks
         out = priv.clone()
         out[:, blocks.actor] = self.mirror_obs(priv[:, blocks.actor])
@@ -346,6 +366,7 @@ class LocomotionEnv:
         return out
 
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """Mirror image of actions (N, A): joints permuted left <-> right (mirror_perm), signs flipped (mirror_sign)."""
         return actions[:, self.mirror_perm] * self.mirror_sign
 
     def set_wave_scales(self, scales: tuple[float, ...]) -> None:
@@ -364,6 +385,7 @@ class LocomotionEnv:
         return {"progress": self.progress, "generator": self.gen.get_state()}
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore what `state_dict` saved (curriculum progress, the env's generator)."""
         self.progress = float(state.get("progress", 0.0))
         if "generator" in state:  # checkpoints written before the generator was saved keep their seed's stream
             self.gen.set_state(state["generator"].cpu().to(torch.uint8))

@@ -21,6 +21,7 @@ WAVE_PHASE_PER_SCALE = 4  # GaitWave phase features per scale: sin and cos of th
 
 @dataclass(frozen=True)
 class ObsTerm:
+    """One observation term: its name, width and the scale it is multiplied by."""
     name: str
     dim: int
     scale: float = 1.0
@@ -55,10 +56,12 @@ class ObsLayout:
 
     @property
     def dim(self) -> int:
+        """Width of the whole observation (the terms' widths summed)."""
         return sum(t.dim for t in self.terms)
 
     @cached_property
     def slices(self) -> dict[str, slice]:
+        """{term name: its columns}, in layout order."""
         out, start = {}, 0
         for term in self.terms:
             out[term.name] = slice(start, start + term.dim)
@@ -66,11 +69,13 @@ class ObsLayout:
         return out
 
     def slice(self, name: str) -> slice:
+        """The columns of term ``name``; KeyError naming the terms there are."""
         if name not in self.slices:
             raise KeyError(f"observation has no term '{name}' (terms: {', '.join(self.slices)})")
         return self.slices[name]
 
     def scale(self, name: str) -> float:
+        """The scale term ``name`` is multiplied by."""
         return next(t.scale for t in self.terms if t.name == name)
 
     def build(
@@ -128,10 +133,12 @@ class ObsLayout:
         return self._replace(obs, [("command_lin_vel", command[..., 0:2]), ("command_ang_vel", command[..., 2:3])])
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain data (a list of {name, dim, scale}) that `from_dict` reads back."""
         return {"terms": [asdict(t) for t in self.terms]}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObsLayout:
+        """The layout `to_dict` wrote (a missing scale is 1)."""
         return cls(tuple(ObsTerm(str(t["name"]), int(t["dim"]), float(t.get("scale", 1.0))) for t in data["terms"]))
 
 

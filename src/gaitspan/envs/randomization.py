@@ -25,10 +25,12 @@ class EnvRandomization:
     kp_scale: torch.Tensor  # (N, D)
 
     def to(self, device) -> "EnvRandomization":
+        """A copy with every tensor on ``device``."""
         return EnvRandomization(*(getattr(self, f).to(device) for f in self.__dataclass_fields__))
 
     @staticmethod
     def nominal(n: int, d: int) -> "EnvRandomization":
+        """No randomisation for ``n`` envs of ``d`` joints: no delay, no bias, friction 1, no added mass, kp scale 1."""
         f = torch.float64
         return EnvRandomization(
             torch.zeros(n, dtype=torch.long), torch.zeros(n, d, dtype=f), torch.ones(n, dtype=f),

@@ -52,6 +52,7 @@ EVAL_CACHE = "compare_eval.json"
 
 
 def sweep_config(cfg: Compare) -> SweepConfig:
+    """The eval sweep every method of the comparison meets (randomisation on, the eval seed)."""
     return SweepConfig(robot=cfg.robot, speeds=tuple(cfg.speeds), envs_per_speed=cfg.eval_envs,
                        seconds=cfg.eval_seconds, warmup_s=cfg.eval_warmup, randomization=True,
                        nthread=cfg.threads, seed=cfg.eval_seed)
@@ -168,6 +169,7 @@ def drawn_groups(methods) -> dict[str, tuple[str, ...]]:
 
 
 def slug(name: str) -> str:
+    """``name`` as a file-name part: lower case, runs of other characters as one underscore."""
     return re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
 
 
@@ -232,6 +234,7 @@ def _train_cells(run: dict) -> list[str]:
 
 
 def group_table(members: tuple[str, ...], results: dict[str, dict[float, dict]]) -> str:
+    """HTML table of one figure group: tracking error, flight time and falls per method and speed."""
     speeds = sorted({s for m in members for s in results[m]})
     head = ["method"] + [f"{label} @ {s:g}" for s in speeds for label in ("err", "flight", "falls")]
     rows = []

@@ -64,6 +64,7 @@ DEFAULT_VARIANTS = ("rl-ready", "official", "official-cg-elliptic")
 
 
 def get_variant(name: str) -> SimVariant:
+    """The `SimVariant` named ``name``; UnknownSimVariantError naming the ones there are."""
     try:
         return VARIANTS[name]
     except KeyError:
@@ -71,6 +72,7 @@ def get_variant(name: str) -> SimVariant:
 
 
 def substeps_for(variant: SimVariant, control_dt: float = EnvConfig.control_dt) -> int:
+    """Physics steps per control period; ValueError unless the variant's timestep divides it."""
     n = round(control_dt / variant.timestep)
     if n < 1 or not math.isclose(n * variant.timestep, control_dt, rel_tol=1e-9):
         raise ValueError(f"timestep {variant.timestep:g} s does not divide the control period {control_dt:g} s")
@@ -78,6 +80,7 @@ def substeps_for(variant: SimVariant, control_dt: float = EnvConfig.control_dt) 
 
 
 def variant_model(robot: str, variant: SimVariant, terrain: str = "flat") -> mujoco.MjModel:
+    """The robot's model compiled with the variant's timestep, integrator, solver and contact options."""
     model = build_model(
         get_robot(robot), terrain=terrain, timestep=variant.timestep, official=variant.official,
         integrator=variant.integrator,

@@ -48,15 +48,18 @@ class TerrainSyntaxError(GaitSpanError, ValueError):
 
 @dataclass(frozen=True)
 class Terrain:
+    """An eval terrain: its kind (flat, rough, slope, friction, push) and value."""
     kind: str = "flat"
     value: float = 0.0
 
     @property
     def name(self) -> str:
+        """KIND:VALUE as the command line spells it ('flat' alone)."""
         return self.kind if self.kind == "flat" else f"{self.kind}:{self.value:g}"
 
     @property
     def label(self) -> str:
+        """The terrain in words with its unit, for tables and figures."""
         units = {"rough": (100, " cm bumps"), "slope": (1, " deg uphill"), "friction": (1, " mu"), "push": (1, " m/s pushes")}
         if self.kind == "flat":
             return "flat"
@@ -65,6 +68,7 @@ class Terrain:
 
 
 def parse_terrain(text: str) -> Terrain:
+    """The `Terrain` of KIND:VALUE (or 'flat'); TerrainSyntaxError in one line for anything else."""
     kind, sep, value = text.strip().partition(":")
     if kind not in KINDS:
         raise TerrainSyntaxError(f"terrain {text!r}: kind must be one of {', '.join(KINDS)} (e.g. rough:0.04, slope:5)")

@@ -55,6 +55,7 @@ class TrainableMLP(nn.Module):
 
     @classmethod
     def from_frozen(cls, frozen: FrozenMLP) -> TrainableMLP:
+        """A trainable copy of a frozen seed network, with the same weights."""
         net = cls(frozen.spec)
         _, unexpected = net.load_state_dict(frozen.actor_state_dict(), strict=False)
         if unexpected:
@@ -62,6 +63,7 @@ class TrainableMLP(nn.Module):
         return net
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The network's output (N, action_dim), computed as `FrozenMLP.forward`."""
         spec, x = self.spec, obs
         if spec.normalize_obs:
             x = (x - self.obs_mean) / self.obs_std
@@ -112,6 +114,7 @@ class FinetuneActor(nn.Module):
         self.log_std = nn.Parameter(torch.full((self.action_dim,), float(log_std_init)))
 
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor | None]:
+        """The seed network's action as a_wave, a zero mean, the learned log-std and the noise bound (or None)."""
         a_base = self.net(obs_raw.float())  # the seed's input: raw observations, its own normalisation
         scale = None if self.noise_bound is None else self.noise_bound(obs_raw, self.action_dim)
         return {"a_wave": a_base, "mean": torch.zeros_like(a_base), "log_std": self.log_std.expand_as(a_base),
@@ -120,6 +123,7 @@ class FinetuneActor(nn.Module):
 
 @dataclass
 class ScratchResidualConfig:
+    """The scratch-residual baseline's architecture: a trainable base MLP and GaitSpan's residual settings."""
     obs_dim: int
     action_dim: int
     hidden_dims: tuple[int, ...] = (256, 128, 64)
@@ -160,9 +164,11 @@ class ScratchResidualActor(nn.Module):
                 self.residual.log_std_head.bias.fill_(float(torch.atanh(torch.tensor(unit).clamp(-0.999, 0.999))))
 
     def residual_bound(self, obs_raw: torch.Tensor) -> torch.Tensor | None:
+        """(N, A) residual bound r(v) for raw observations (None: the whole action box)."""
         return None if self.bound is None else self.bound(obs_raw, self.action_dim)
 
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor | None]:
+        """The base's action as a_wave and the residual's mean, log-std and bound, as GaitSpanActor's parts."""
         a_base = self.box_centre + self.box_half * torch.tanh(self.base(obs_norm))
         mean, log_std = self.residual(torch.cat([obs_norm, self.cfg.base_input_scale * a_base.detach()], -1))
         return {"a_wave": a_base, "mean": mean, "log_std": log_std, "residual_scale": self.residual_bound(obs_raw)}
@@ -202,12 +208,14 @@ class BaselinePolicy(nn.Module):
         self.eval()
 
     def check_robot(self, joint_names: Sequence[str], robot_name: str = "robot") -> None:
+        """JointMismatchError unless ``joint_names`` is the order the policy was trained on."""
         if tuple(joint_names) != self.dof_names:
             raise JointMismatchError(f"baseline policy drives joints {list(self.dof_names)[:3]}... "
                                      f"({len(self.dof_names)}), not robot {robot_name}'s")
 
     @torch.no_grad()
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic raw action (N, A) for raw observations, normalised as in training."""
         obs = obs.float()
         norm = obs
         if self.normalize_obs:  # as EmpiricalNormalizer.forward
@@ -233,6 +241,7 @@ class MultiExpertPolicy(nn.Module):
         self.eval()
 
     def check_robot(self, joint_names: Sequence[str], robot_name: str = "robot") -> None:
+        """Every expert's `check_robot`."""
         for expert in self.experts:
             expert.check_robot(joint_names, robot_name)
 
@@ -243,6 +252,7 @@ class MultiExpertPolicy(nn.Module):
 
     @torch.no_grad()
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Each row's action from the expert of its commanded forward speed (every expert runs on every row)."""
         actions = torch.stack([expert(obs) for expert in self.experts])  # (K, N, A): a few experts, all rows
         index = self.expert_index(obs.float())
         return actions.gather(0, index[None, :, None].expand(1, *actions.shape[1:]))[0]
@@ -306,11 +316,14 @@ def build_actor(arch: str, config: Mapping[str, Any], bounds: tuple[torch.Tensor
 
 
 def gaussian_config(actor: GaussianActor, obs_dim: int, action_dim: int, hidden_dims, layer_norm: bool) -> dict:
+    """The plain-data architecture of a Gaussian actor, as `build_actor` reads it."""
     return {"obs_dim": obs_dim, "action_dim": action_dim, "hidden_dims": list(hidden_dims), "layer_norm": layer_norm,
             "log_std_min": actor.log_std_min, "log_std_max": actor.log_std_max}
 
 
 def finetune_config(actor: FinetuneActor, log_std_init: float) -> dict:
+    """The plain-data architecture of a FinetuneActor (spec, initial log-std, noise bound), as `build_actor` reads
+    it."""
     bound = None if actor.noise_bound is None else asdict(actor.noise_bound)
     return {"spec": asdict(actor.net.spec), "log_std_init": float(log_std_init), "noise_bound": bound}
 

@@ -59,6 +59,7 @@ TERM_VALUES = {
 
 
 def load_for_export(path: Path, robot: str) -> torch.nn.Module:
+    """The policy at ``path`` (an ONNX seed, a project seed or a grown policy .pt) for ``robot``, ready to trace."""
     spec = get_robot(robot)
     if path.suffix == ".onnx":
         return SeedPolicy.from_onnx(path, layout=ObsLayout.for_seed(spec.num_dof, spec.ang_vel_obs_scale,

@@ -3,7 +3,7 @@
     a_seed^(k) = pi_seed(s^(k), R_seed(v))          frozen seed, K phase scales, one batched call, no gradient
     alpha      = memory(s, v)                        hierarchical coefficient memory (gaitwave.CoefficientMemory)
     a_wave     = a_seed^(0) + sum_k delta_k a_seed^(k)   ('additive', default: delta = alpha, starts at 0)
-               | sum_k alpha_k a_seed^(k) / sum_k alpha_k  ('normalised': the first sessions' convex blend)
+               | sum_k alpha_k a_seed^(k) / sum_k alpha_k  ('normalised': the convex blend)
     a          = clip(a_wave + r(v) * tanh(u), low, high),  u ~ N(mean, exp(log_std)) from the residual head
     r(v)       = r_walk + (r_run - r_walk) g_dyn(v)  the residual's bound grows with the commanded speed
 
@@ -14,9 +14,10 @@ the *raw* observation with its phase features replaced per scale and its command
 (R_seed); the memory and the residual read the *normalised* observation and the true command.
 
 Why additive: the normalised blend is a convex combination of walking waves and cannot make a stride longer
-than the seed's; the paper's a_seed + sum_{k>=1} alpha_k a^(k) falls at once at alpha = beta (measured). The
-additive form with every coefficient (including a gain delta_0 on the seed's own wave) starting at 0 is the
-seed exactly at initialisation, and signed coefficients can lengthen or shorten each wave's contribution.
+than the seed's; the paper's a_seed + sum_{k>=1} alpha_k a^(k) falls at once at alpha = beta (the measurements:
+notes/DESIGN-NOTES.md, "Composition is additive"). The additive form with every coefficient (including a gain
+delta_0 on the seed's own wave) starting at 0 is the seed exactly at initialisation, and signed coefficients can
+lengthen or shorten each wave's contribution.
 
 Variants (`GaitSpanActorConfig.variant`): gaitspan (full); vanilla (seed-residual, Sec. 3.1: one seed query at
 its own phase, alpha = 1, no memory, no wave_phase block); single_scale_16 (one resolution of 16 bins, the
@@ -71,13 +72,14 @@ def phase_schedule_weights(speed: torch.Tensor, scales: tuple[float, ...], walk_
 
 @dataclass
 class GaitSpanActorConfig:
+    """The composed actor's architecture and bounds; saved with a grown policy (`to_dict` / `from_dict`)."""
     variant: str = "gaitspan"
     scales: tuple[float, ...] = DEFAULT_SCALES  # rho_k; rho_0 = 1 is the seed's own rhythm
     memory: MemoryConfig = field(default_factory=lambda: MemoryConfig(init="zero", init_output_weight_scale=0.0))
     """Coefficient memory; the variant fixes resolutions / retrieval. 'zero' init: the additive form starts as
     the seed exactly."""
     composition: str = "additive"
-    """additive: a_seed^(0) + sum_k alpha_k a^(k), alpha starts at 0 | normalised: convex blend (first sessions)."""
+    """additive: a_seed^(0) + sum_k alpha_k a^(k), alpha starts at 0 | normalised: the convex blend."""
     residual_hidden_dims: tuple[int, ...] = (512, 256, 128)
     layer_norm: bool = True
     log_std_min: float = -5.0
@@ -108,11 +110,14 @@ class GaitSpanActorConfig:
         return () if self.variant == "vanilla" else tuple(self.scales)
 
     def memory_config(self) -> MemoryConfig | None:
+        """The coefficient memory's config with the variant's resolutions and retrieval; None for variants without
+        one."""
         if self.variant in ("vanilla", "hardcoded_phase_scaling"):
             return None
         return replace(self.memory, **_VARIANT_MEMORY.get(self.variant, {}))
 
     def to_dict(self) -> dict[str, Any]:
+        """The config as plain data (`from_dict` reads it back)."""
         return asdict(self)
 
     @classmethod
@@ -267,6 +272,7 @@ class GaitSpanActor(nn.Module):
         return walk + (cfg.residual_range_run - cfg.residual_range) * self.dynamic_gate(command)[:, None]
 
     def forward(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(mean, log_std, a_wave)`` of `forward_parts`: FastSAC's composed-actor contract."""
         parts = self.forward_parts(obs_norm, obs_raw)
         return parts["mean"], parts["log_std"], parts["a_wave"]
 
@@ -315,14 +321,17 @@ class GaitSpanPolicy(nn.Module):
 
     @property
     def obs_dim(self) -> int:
+        """Width of the observation the policy reads (its actor's)."""
         return self.actor.obs_dim
 
     @property
     def action_dim(self) -> int:
+        """Number of actions (the seed's joints)."""
         return self.actor.action_dim
 
     @property
     def metadata(self):
+        """The embedded seed's `SeedMetadata` (joints, gains, command ranges)."""
         return self.actor.seed.metadata
 
     @torch.no_grad()
@@ -343,6 +352,7 @@ class GaitSpanPolicy(nn.Module):
         return tuple(self.actor.scales)
 
     def check_robot(self, joint_names, robot_name: str = "robot") -> None:
+        """JointMismatchError unless ``joint_names`` is the seed's joint order."""
         self.actor.seed.check_robot(joint_names, robot_name)  # the grown policy keeps the seed's joint order
 
     def normalize(self, obs: torch.Tensor) -> torch.Tensor:
@@ -352,6 +362,8 @@ class GaitSpanPolicy(nn.Module):
         return ((obs - self.obs_mean) / (self.obs_std + self.obs_eps)).clamp(-self.obs_clip, self.obs_clip)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic raw action (N, A) for raw observations (N, obs_dim), normalised as in training and
+        clipped into the action box; ObservationSizeError for another width."""
         if obs.shape[-1] != self.obs_dim:
             raise ObservationSizeError(
                 f"GaitSpan policy expects observations of size {self.obs_dim}, got {obs.shape[-1]}"

@@ -18,9 +18,10 @@ omega_t = softmax(h(s, v) / tau) come from a small command/state-conditioned hea
 start, the head's last layer is zero) and sum to 1: alpha = sum_L omega_L alpha^(L). This is our reading of
 the paper's "temperature-scaled softmax blending" (notes/DESIGN-NOTES.md).
 
-Kept as options: retrieval 'softmax' (the first sessions' softmax over -((u - c_j) L)^2 / tau, which switches
-within +-0.05 m/s of a bin edge at L = 8), 'hard' (one-hot bin: the hard-partition ablation), and
-resolution_weights 'constant' (omega = softmax of learned, state-independent logits).
+Kept as options: retrieval 'softmax' (a softmax over -((u - c_j) L)^2 / tau, an earlier reading of the paper,
+which switches within +-0.05 m/s of a bin edge at L = 8; notes/DESIGN-NOTES.md, "Memory retrieval"), 'hard'
+(one-hot bin: the hard-partition ablation), and resolution_weights 'constant' (omega = softmax of learned,
+state-independent logits).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ RETRIEVALS = ("linear", "softmax", "hard")
 # ------------------------------------------------------------------------------------------- phase waves
 @dataclass
 class MemoryConfig:
+    """The coefficient memory: resolutions, speed range, retrieval within and across resolutions, init."""
     resolutions: tuple[int, ...] = (2, 4, 8)
     speed_max: float = 2.2  # m/s: the commanded-speed interval [0, speed_max] the bins cover
     temperature: float = 0.08  # tau: of the resolution softmax (and of the 'softmax' retrieval, in bin widths)
@@ -170,6 +172,7 @@ class CoefficientMemory(nn.Module):
         return torch.einsum("nu,unk->nk", weights.to(state.dtype), self.unit_outputs(state, command))
 
     def coefficients(self, state: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        """alpha (N, K), the same as calling the memory."""
         return self(state, command)
 
     def field(self, speeds: torch.Tensor, state: torch.Tensor) -> torch.Tensor:

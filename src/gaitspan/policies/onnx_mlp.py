@@ -41,6 +41,7 @@ class UnsupportedOnnxOpError(OnnxPolicyError):
 
 @dataclass
 class OnnxMLP:
+    """An MLP lifted out of an ONNX graph: `MLPSpec` arguments, the `FrozenMLP` state dict and the file's metadata."""
     spec: dict[str, Any]  # MLPSpec keyword arguments
     state_dict: dict[str, torch.Tensor]  # FrozenMLP state dict
     metadata: dict[str, Any]  # metadata props, JSON-decoded
@@ -73,6 +74,8 @@ def load_onnx_model(path: str | Path) -> onnx.ModelProto:
 
 
 def read_onnx_mlp(path: str | Path) -> OnnxMLP:
+    """The MLP actor of the ONNX file at ``path`` (`load_onnx_model`'s checks first); OnnxPolicyError if the graph is
+    none."""
     model = load_onnx_model(path)
     graph = _Graph(model, Path(path).name)
     spec, state = _assemble(graph.walk(), graph.obs_dim, graph.fail)

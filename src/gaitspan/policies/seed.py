@@ -56,6 +56,8 @@ class SeedMetadata:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], source: str, obs_dim: int, action_dim: int) -> SeedMetadata:
+        """Metadata from a policy file's dict: per-joint entries checked against ``action_dim``, the rest kept in
+        ``extra``."""
         known = {"dof_names", "kp", "kd", "command_ranges", "obs_layout", "source", "obs_dim", "action_dim", "mlp"}
         for key in ("dof_names", "kp", "kd"):
             if data.get(key) is not None and len(data[key]) != action_dim:
@@ -147,12 +149,15 @@ class FrozenMLP(nn.Module):
         self._num_layers = len(dims) - 1
 
     def tensor(self, key: str) -> torch.Tensor:
+        """The buffer of state-dict key ``key`` (e.g. 'layers.0.weight')."""
         return self._buffers[self._tensors[key]]
 
     def actor_state_dict(self) -> dict[str, torch.Tensor]:
+        """A copy of the weights under their state-dict keys (what the constructor takes)."""
         return {key: self.tensor(key).clone() for key in self._tensors}
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The MLP's output (N, action_dim) for observations (N, obs_dim)."""
         spec, x = self.spec, obs
         if spec.normalize_obs:
             x = (x - self.tensor("obs_mean")) / self.tensor("obs_std")
@@ -266,18 +271,22 @@ class SeedPolicy(nn.Module):
     # ---------------------------------------------------------------------------------------------- interface
     @property
     def obs_dim(self) -> int:
+        """Width of the observation the seed reads."""
         return self.metadata.obs_dim
 
     @property
     def action_dim(self) -> int:
+        """Number of actions (joints) the seed outputs."""
         return self.metadata.action_dim
 
     @property
     def has_layout(self) -> bool:
+        """Whether the seed carries its observation layout."""
         return self._layout is not None
 
     @property
     def layout(self) -> ObsLayout:
+        """The seed's observation layout; ValueError naming how to give one when it carries none."""
         if self._layout is None:
             raise ValueError(
                 f"policy {self.metadata.source} carries no observation layout: load it with "
@@ -286,9 +295,11 @@ class SeedPolicy(nn.Module):
         return self._layout
 
     def train(self, mode: bool = True) -> SeedPolicy:
+        """Stays in eval mode whatever ``mode`` is (the seed is frozen); returns self."""
         return super().train(False)  # frozen: always in eval mode
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The raw action (..., action_dim) for observations (..., obs_dim); ObservationSizeError for another width."""
         if obs.shape[-1] != self.obs_dim:
             raise ObservationSizeError(
                 f"policy {self.metadata.source} expects observations of size {self.obs_dim}, got {obs.shape[-1]}"

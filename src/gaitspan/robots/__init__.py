@@ -13,6 +13,7 @@ class UnknownRobotError(GaitSpanError, ValueError):
 
 
 def get_robot(name: str) -> RobotSpec:
+    """The `RobotSpec` of ``name``; UnknownRobotError naming the robots there are."""
     try:
         return ROBOTS[name]
     except KeyError:

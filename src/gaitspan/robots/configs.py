@@ -54,6 +54,7 @@ def pose_table_row(joint: str) -> str:
 
 
 def pose_weights(joints: tuple[str, ...], column: str) -> tuple[float, ...]:
+    """Per joint, the paper's pose-weight table entry in ``column``."""
     col = POSE_WEIGHT_COLUMNS.index(column)
     weights = []
     for joint in joints:
@@ -84,6 +85,7 @@ _DAMPING_RATIO = 2.0
 
 
 def holosoma_pd_gains(armature: tuple[float, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(kp, kd) per joint from its armature, Holosoma's rule (natural frequency and damping ratio)."""
     kp = tuple(a * _NATURAL_FREQ**2 for a in armature)
     kd = tuple(2.0 * _DAMPING_RATIO * a * _NATURAL_FREQ for a in armature)
     return kp, kd

@@ -384,6 +384,7 @@ def check_layout(model: mujoco.MjModel, spec: RobotSpec) -> None:
 
 
 def home_qpos(model: mujoco.MjModel, spec: RobotSpec) -> np.ndarray:
+    """qpos of the robot standing in its default pose at its spawn height."""
     qpos = model.qpos0.copy()
     qpos[:7] = (0.0, 0.0, spec.spawn_height, 1.0, 0.0, 0.0, 0.0)
     qpos[joint_qpos_indices(model, spec)] = spec.default_pose
@@ -401,6 +402,7 @@ def joint_dof_indices(model: mujoco.MjModel, spec: RobotSpec) -> np.ndarray:
 
 
 def model_summary(spec: RobotSpec, *, assets_root: str | os.PathLike | None = None) -> dict:
+    """One robot's row of `gaitspan robots`: DoF, nq, mass, foot bodies, model files, gains source."""
     model = build_model(spec, assets_root=assets_root)
     root = model.body(spec.root_body).id
     return {
@@ -416,6 +418,7 @@ def model_summary(spec: RobotSpec, *, assets_root: str | os.PathLike | None = No
 
 
 def robots_table(*, assets_root: str | os.PathLike | None = None) -> str:
+    """The `gaitspan robots` table of every robot (builds each model)."""
     from gaitspan.robots.configs import ROBOTS
 
     rows = [model_summary(s, assets_root=assets_root) for s in ROBOTS.values()]

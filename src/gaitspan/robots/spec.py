@@ -44,6 +44,7 @@ class RobotSpec:
 
     @property
     def num_dof(self) -> int:
+        """Number of actuated joints (the policy's actions)."""
         return len(self.joint_names)
 
     def __post_init__(self) -> None:

@@ -24,6 +24,7 @@ class PhysicsParams:
 
 
 class SimBackend(Protocol):
+    """What the env reads and writes of a physics backend (`sim.cpu.CpuBackend`, `sim.warp.WarpBackend`)."""
     num_envs: int
     device: torch.device
 

@@ -58,15 +58,19 @@ class CpuBackend:
 
     @property
     def nthread(self) -> int:
+        """Physics threads of the batch."""
         return self.batch.nthread
 
     def set_ctrl(self, targets: torch.Tensor) -> None:
+        """See `SimBackend.set_ctrl`."""
         self._ctrl.copy_(targets)
 
     def step(self, substeps: int) -> None:
+        """See `SimBackend.step`: ``substeps`` mj_step steps of every env (mujoco.batch)."""
         self.batch.step(nstep=substeps)
 
     def set_state(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """See `SimBackend.set_state`: whole state rows reset, then a forward pass of those envs."""
         ids = env_ids.cpu().numpy()
         self._state[ids] = self._reset_row  # a whole row: time, warm-start, controls, applied forces
         self.qpos[env_ids] = qpos.to(self.qpos.dtype)
@@ -76,6 +80,7 @@ class CpuBackend:
         self.batch.forward(ids)
 
     def set_params(self, env_ids: torch.Tensor, params: PhysicsParams) -> None:
+        """See `SimBackend.set_params`: masses, CoMs, sliding friction and PD gains per env."""
         ids = env_ids.cpu().numpy()
         b = self.batch
         if params.body_mass is not None:
@@ -101,6 +106,7 @@ class CpuBackend:
             b.set_const(ids)  # masses and CoMs feed constants mj_setConst derives
 
     def add_base_velocity(self, env_ids: torch.Tensor, dv_xy: torch.Tensor) -> None:
+        """See `SimBackend.add_base_velocity`."""
         self.qvel[env_ids, 0:2] += dv_xy.to(self.qvel.dtype)
 
     def get_data(self, env: int) -> tuple[mujoco.MjModel, mujoco.MjData]:

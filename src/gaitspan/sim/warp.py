@@ -164,9 +164,11 @@ class WarpBackend:
 
     # ------------------------------------------------------------------ protocol
     def set_ctrl(self, targets: torch.Tensor) -> None:
+        """See `SimBackend.set_ctrl`."""
         self._ctrl.copy_(targets)
 
     def step(self, substeps: int) -> None:
+        """See `SimBackend.step`: ``substeps`` mjw.step calls (a captured graph when use_graph)."""
         self._launch(("step", substeps), lambda: self._substeps(substeps))
 
     def _launch(self, key: tuple, work) -> None:
@@ -190,6 +192,7 @@ class WarpBackend:
                 wp.capture_launch(graph)
 
     def set_state(self, env_ids: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """See `SimBackend.set_state`."""
         ids = env_ids.to(self.device)
         self._mask.zero_()
         self._mask[ids] = True
@@ -206,6 +209,7 @@ class WarpBackend:
             live.copy_(torch.where(others.view(-1, *(1,) * (live.dim() - 1)), before, live))
 
     def set_params(self, env_ids: torch.Tensor, params: PhysicsParams) -> None:
+        """See `SimBackend.set_params`."""
         ids, dev, f = env_ids.to(self.device), self.device, torch.float32
         if params.body_mass is not None:
             self._mass[ids] = params.body_mass.to(dev, f)
@@ -229,6 +233,7 @@ class WarpBackend:
             self._launch(("set_const",), lambda: mjw.set_const(self.m, self.d))
 
     def add_base_velocity(self, env_ids: torch.Tensor, dv_xy: torch.Tensor) -> None:
+        """See `SimBackend.add_base_velocity`."""
         self.qvel[env_ids.to(self.device), 0:2] += dv_xy.to(self.device, self.qvel.dtype)
 
     # ------------------------------------------------------------------ diagnostics

@@ -91,6 +91,7 @@ def train_actor(env: LocomotionEnv, cfg: Grow, method: str, actor=None, hook=Non
 
 # ----------------------------------------------------------------------------------------------- methods
 def train_scratch(cfg: Grow) -> int:
+    """The scratch baseline: a plain Gaussian actor on the growth objective, no seed; returns the exit code."""
     return train_actor(growth_env(cfg), cfg, "scratch")
 
 
@@ -111,6 +112,8 @@ def scratch_residual_config(cfg: Grow, env: LocomotionEnv, hidden_dims: tuple[in
 
 
 def train_scratch_residual(cfg: Grow) -> int:
+    """The scratch-residual baseline: a trainable base and GaitSpan's bounded residual, no seed; returns the exit
+    code."""
     env = growth_env(cfg)
     arch = scratch_residual_config(cfg, env, learner(cfg)[0].actor_hidden_dims)
     actor = ScratchResidualActor(arch, *env.action_bounds)
@@ -135,6 +138,7 @@ def noise_bound(cfg: Grow, env: LocomotionEnv) -> ResidualBound | None:
 
 
 def train_finetune(cfg: Grow) -> int:
+    """The finetune baseline: the seed's network unfrozen and trained on the growth objective; returns the exit code."""
     env = growth_env(cfg)
     actor = finetune_actor(cfg, env)
     return train_actor(env, cfg, "finetune", actor, arch="finetune",
@@ -149,6 +153,8 @@ class EnergyPenalty(TrainingHook):
 
     @torch.no_grad()
     def on_step(self, obs, actions, next_obs, reward, done, info):
+        """The reward minus weight x dt x the step's mechanical power (W; 0 for envs that are done), and that power's
+        mean."""
         torque = self.env.sim.actuator_force.float()  # one substep behind the step's end, as the eval's power
         power = (torque * info["step_state"]["dof_vel"]).abs().sum(-1)
         power = torch.where(done, torch.zeros_like(power), power)  # an ended env's sim already holds its reset
@@ -203,6 +209,7 @@ INTERRUPTED = 130  # exit code of a run stopped before its budget (Ctrl-C)
 
 
 def mark_budget(run: Path, steps: int | None, seconds: float | None) -> None:
+    """Write ``<run>/compare_budget.json``: the budget the finished run was trained to."""
     (Path(run) / BUDGET_FILE).write_text(json.dumps({"steps": steps, "seconds": seconds}))
 
 

@@ -129,9 +129,11 @@ class RunCheckpoints:
 
     @property
     def checkpoint_path(self) -> Path:
+        """``<log_dir>/last.pt``, the run's resumable checkpoint."""
         return Path(self.log_dir) / CHECKPOINT_NAME
 
     def checkpoint_state(self) -> dict:
+        """The checkpoint's common part as plain data (see the class docstring); the env's only if it has state_dict."""
         state = {
             "format": 1, "algo": self.algo, "agent": self.agent.state_dict(), "global_step": self.global_step,
             "wall_seconds": self.run_seconds(), "rng": rng_state(),

@@ -44,6 +44,8 @@ class CompareError(GaitSpanError, ValueError):
 
 
 def check_compare(cfg: Compare) -> None:
+    """Raise CompareError (one line) for options no comparison can run with; BackendUnavailableError for a missing
+    backend."""
     if cfg.budget_seconds is None and cfg.steps is None:
         raise CompareError("no budget: give --budget-seconds or --steps (or both)")
     if cfg.budget_seconds is not None and not cfg.budget_seconds > 0:

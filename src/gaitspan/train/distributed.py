@@ -28,6 +28,7 @@ RANK_SEED_STRIDE = 10_000
 
 @dataclass(frozen=True)
 class DistInfo:
+    """This process's place in the torchrun group (a single process: rank 0 of 1, no backend)."""
     rank: int
     world_size: int
     local_rank: int
@@ -59,14 +60,17 @@ def init_distributed(backend: str | None = None, timeout_s: float = 600.0) -> Di
 
 
 def is_distributed() -> bool:
+    """Whether a process group of more than one rank is initialised."""
     return dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1
 
 
 def rank() -> int:
+    """This process's rank (0 without a process group)."""
     return dist.get_rank() if is_distributed() else 0
 
 
 def world_size() -> int:
+    """The number of ranks (1 without a process group)."""
     return dist.get_world_size() if is_distributed() else 1
 
 
@@ -81,6 +85,7 @@ def rank_seed(seed: int) -> int:
 
 
 def shutdown() -> None:
+    """Destroy the process group, if one is initialised."""
     if dist.is_available() and dist.is_initialized():
         dist.destroy_process_group()
 

@@ -48,6 +48,9 @@ def actor_config(cfg: Grow, residual_hidden_dims: tuple[int, ...]) -> GaitSpanAc
 
 
 def grow_env_config(cfg: Grow, wave_scales: tuple[float, ...]) -> EnvConfig:
+    """The growth env's config for ``cfg`` (a resolved Grow): robot, envs, backend, terrain, growth commands up to
+    max_speed, the task table with H-SLIP at the levels asked for and the preset's reward options, and the
+    wave_phase block for ``wave_scales``; the seed is offset per rank."""
     hslip = None
     if cfg.ablation in ("full", "hslip_only"):
         hslip = HSlipConfig(use_global="global" in cfg.hslip_levels, use_upper="upper" in cfg.hslip_levels,
@@ -157,10 +160,13 @@ def released_seed(robot: str) -> Path:
 
 
 def seed_file(path: Path | None, env: LocomotionEnv) -> Path:
+    """``path``, or the robot's released seed when it is None (`released_seed`)."""
     return Path(path) if path is not None else released_seed(env.spec.name)
 
 
 def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy:
+    """The frozen seed from ``path`` (.onnx, or a project seed .pt; None: the released one), checked to drive ``env``'s
+    joints."""
     path = seed_file(path, env)
     seed = SeedPolicy.from_onnx(path, layout=env.layout) if path.suffix == ".onnx" else SeedPolicy.from_checkpoint(path)
     seed.check_robot(env.spec.joint_names, env.spec.name)
@@ -190,10 +196,12 @@ class SeedWaveEnv:
         return torch.cat([obs, waves.movedim(0, 1).reshape(obs.shape[0], -1)], dim=1)
 
     def reset(self):
+        """The wrapped env's reset, the seed waves appended to the actor observation."""
         obs, priv = self.env.reset()
         return self._with_waves(obs), priv
 
     def step(self, actions):
+        """The wrapped env's step, the seed waves appended to the actor observation (and to observations_next)."""
         obs, priv, reward, done, info = self.env.step(actions)
         if "observations_next" in info:
             final_obs, final_priv = info["observations_next"]
@@ -202,15 +210,18 @@ class SeedWaveEnv:
 
     def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
         # The mirrored state's waves are taken as the mirrored waves: exact for a left/right-symmetric seed.
+        """Mirror image of the wave-extended observation: the env's mirror plus the mirrored waves."""
         n, a, blocks = obs.shape[0], self.env.num_actions, self.obs_blocks
         waves = obs[:, blocks.wave_cache].reshape(n, -1, a)
         mirrored = self.env.mirror_actions(waves.reshape(-1, a)).reshape(n, -1)
         return torch.cat([self.env.mirror_obs(obs[:, blocks.actor]), mirrored], dim=1)
 
     def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
+        """The wrapped env's mirror of privileged observations."""
         return self.env.mirror_priv_obs(priv)
 
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """The wrapped env's mirror of actions."""
         return self.env.mirror_actions(actions)
 
 
@@ -232,6 +243,8 @@ def policy_payload(runner, actor: GaitSpanActor, seed_file: Path) -> dict:
 
 
 def save_policy(runner, actor: GaitSpanActor, path: Path, seed_file: Path) -> Path:
+    """Write the deployable grown policy (`policy_payload` plus its train entry) to ``path`` atomically; returns
+    ``path``."""
     payload = policy_payload(runner, actor, seed_file)
     payload["train"] = _train_entry(runner)
     tmp = path.with_suffix(".tmp")

@@ -36,7 +36,9 @@ class TrainingHook:
         """Extra TensorBoard data at each log point."""
 
     def state_dict(self) -> dict:
+        """Plain-data state the checkpoint keeps (none by default)."""
         return {}
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict`'s output."""
         pass

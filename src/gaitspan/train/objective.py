@@ -51,6 +51,8 @@ class CoefficientAnchorLoss(torch.nn.Module):
         self.last_value: torch.Tensor | None = None
 
     def forward(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> torch.Tensor:
+        """The anchor's mean over the batch (0-dim tensor, differentiable in the memory's parameters) for
+        (normalised, raw) observations; zero when its weight is 0 or the actor has no memory."""
         actor = self._actor[0]
         if self.weight == 0.0 or actor.memory is None:
             return obs_norm.new_zeros(())
@@ -81,6 +83,7 @@ class GrowthObjective(TrainingHook):
         self._episode_log: dict[str, float] = {}
 
     def bind(self, agent) -> None:
+        """Keep the learner: its ``last_parts`` are the actor's parts the SA terms read each step."""
         self.agent = agent
 
     def _parts(self, obs: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -108,6 +111,9 @@ class GrowthObjective(TrainingHook):
 
     @torch.no_grad()
     def on_step(self, obs, actions, next_obs, reward, done, info):
+        """``(r_total (N,), scalars)``: the env's contributions plus the SA group of this step (from the learner's
+        ``last_parts``); ends the SA episode sums of the envs that are done. Scalars: each SA term's step mean, the
+        mean alpha of the waves beyond the seed's, the mean |residual| (rad) and the last coefficient anchor."""
         parts = self._parts(obs)
         sa = self.sa_contributions(parts, actions, info)
         total, _ = assemble_objective(self.env_contributions(reward, info), sa)
@@ -130,6 +136,7 @@ class GrowthObjective(TrainingHook):
         self._episode_log = {}
 
     def pop_episode_log(self) -> dict[str, float]:
+        """The SA terms' episode sums (rew_sa_<term>) of the episodes the last on_step ended; clears them."""
         log, self._episode_log = self._episode_log, {}
         return log
 
@@ -146,7 +153,9 @@ class GrowthObjective(TrainingHook):
                 writer.add_scalar(f"coefficients/alpha{k}_v{speed:.1f}", value, step)
 
     def state_dict(self) -> dict:
-        return self.sa_terms.state_dict()  # {"prototypes", "last_actions", "last_seed"}, as the first sessions'
+        """The SA terms' state (phase prototypes, last actions) for the checkpoint."""
+        return self.sa_terms.state_dict()  # {"prototypes", "last_actions", "last_seed"}: the keys checkpoints hold
 
     def load_state_dict(self, state: dict) -> None:
+        """Restore `state_dict`'s output."""
         self.sa_terms.load_state_dict(state)

@@ -79,6 +79,7 @@ class OffPolicyRunner(RunnerBase):
     # ---------------------------------------------------------------- checkpoints (see RunCheckpoints)
     @property
     def replay_path(self) -> Path:
+        """``<log_dir>/replay.pt``, the replay buffer saved beside last.pt."""
         return self.log_dir / REPLAY_NAME
 
     def save(self, path: Path | None = None) -> Path:
@@ -140,6 +141,13 @@ class OffPolicyRunner(RunnerBase):
 
     # ---------------------------------------------------------------- loop
     def learn(self) -> RunResult:
+        """Train until a budget of ``run_cfg`` (steps or seconds, counted over resumes) is spent; returns the RunResult.
+
+        Per iteration: one env step of every env (stochastic actions from ``agent.explore``), the hook's reward,
+        the transition into the replay buffer (time-outs are not terminals), the normaliser update and, once
+        ``learning_starts`` steps are in, ``agent.train_step`` (``num_updates_per_step`` updates); then the callbacks.
+        Logs to TensorBoard, checkpoints every ``checkpoint_every_minutes`` and at the end. Stops early on a
+        non-finite value (status "nan", nan_guard.pt written) or Ctrl-C (status "interrupted", last.pt written)."""
         agent = self.agent
         with self._learning() as (run, obs, priv):
             while self._budget_reached(run) is None:

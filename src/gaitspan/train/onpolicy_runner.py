@@ -81,6 +81,12 @@ class OnPolicyRunner(RunnerBase):
         return obs, priv
 
     def learn(self) -> RunResult:
+        """Train until a budget of ``run_cfg`` (steps or seconds, counted over resumes) is spent; returns the RunResult.
+
+        Per iteration: a rollout of ``num_steps_per_env`` steps of every env (``agent.explore``, the hook's reward,
+        ``agent.process_env_step``), GAE returns and one PPO update (epochs of mini-batches), then the callbacks.
+        The budget is checked between iterations, so a run ends on a whole rollout. Logs, checkpoints and early stops
+        (NaN guard, Ctrl-C: the partial rollout is dropped) as `OffPolicyRunner.learn`."""
         agent = self.agent
         with self._learning() as (run, obs, priv):
             while self._budget_reached(run) is None:

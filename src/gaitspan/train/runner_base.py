@@ -34,6 +34,7 @@ TIMERS = ("env", "act", "update", "hook", "other")  # the loop's timed phases; "
 
 @dataclass
 class RunConfig:
+    """What a runner's learn() does besides the algorithm: budgets, seed, resume, checkpoint and log intervals."""
     steps: int | None = None  # stop when the global step (vectorised env steps, counted over resumes) reaches it
     # stop when the run's training wall-clock, counted over resumes like steps, reaches it: a resumed run
     # finishes the same budget (and the same curriculum); pass a larger budget to train on
@@ -49,6 +50,7 @@ class RunConfig:
 
 @dataclass
 class RunResult:
+    """How a learn() call ended: its status, the global step, the checkpoint written and the summary line."""
     status: str  # "steps" | "seconds" (budget reached), "nan" (guard tripped), "interrupted"
     global_step: int
     checkpoint: Path | None
@@ -338,6 +340,7 @@ class NullWriter:
 
 
 def all_finite(*tensors: torch.Tensor) -> bool:
+    """Whether every element of every tensor is finite (one host sync for all of them)."""
     return bool(torch.stack([torch.isfinite(t).all() for t in tensors]).all())
 
 
@@ -382,11 +385,14 @@ class IntervalStats:
                 self.episode_info[key].append(value)
 
     def add_metrics(self, metrics: dict[str, torch.Tensor]) -> None:
+        """Add one iteration's scalar metrics {name: 0-dim tensor} to the interval's sums (kept on device)."""
         for key, value in metrics.items():
             self.metric_sum[key] = self.metric_sum.get(key, 0.0) + value
             self.metric_count[key] += 1
 
     def pop_means(self) -> dict[str, float]:
+        """The interval's means as TensorBoard tags (rollout/episode_return and _length of the episodes that
+        ended, episode/<key>, train/<metric>); starts the next interval."""
         values: dict[str, float] = {}
         count = float(self.count)
         if count > 0:

@@ -56,6 +56,7 @@ def train_seed(cfg: TrainSeed) -> int:
 
 
 def seed_env_config(cfg: TrainSeed) -> EnvConfig:
+    """The env `gaitspan train-seed` trains on: the walking objective, commands in [-1, 1], the options of ``cfg``."""
     env_cfg = EnvConfig(
         robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, terrain=cfg.terrain, seed=ddp.rank_seed(cfg.seed),
         backend=cfg.backend, device=ddp.local_device(cfg.device),

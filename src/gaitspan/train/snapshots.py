@@ -25,6 +25,7 @@ _PREFIX, _SUFFIX = "step_", ".pt"
 
 
 def snapshot_path(run_dir: str | os.PathLike, global_step: int) -> Path:
+    """``<run_dir>/snapshots/step_<global_step, 9 digits>.pt``."""
     return Path(run_dir) / SNAPSHOT_DIR / f"{_PREFIX}{int(global_step):09d}{_SUFFIX}"
 
 
