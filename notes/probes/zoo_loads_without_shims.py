@@ -9,7 +9,7 @@ reports, for each file, what the removed shims would have supplied:
 * a grown policy's actor config lacking a field `GaitSpanActorConfig.from_dict` used to default for old files
   (``composition``, ``residual_range_run``; memory ``resolution_weights``, ``retrieval``), the variant alias
   ``single_scale``, or the retrieval alias ``soft``;
-* a .pt holding pickled objects (what ``gaitspan convert`` rewrote): load_plain raises OldFormatError;
+* a .pt holding pickled objects (what the removed ``gaitspan convert`` rewrote): load_plain raises OldFormatError;
 * a .pt without ``kind`` (files from before it: read as seeds).
 
 An exported grown policy (.onnx of the whole graph, `gaitspan export`) is not a project loader's file: it is run
