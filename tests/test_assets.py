@@ -293,7 +293,9 @@ def test_offline_download_is_one_error_line_naming_both_fixes_and_leaves_no_fold
                for r, a in real.items()}
     env.setattr(assets, "manifest", lambda: offline)
     env.setenv("GAITSPAN_AUTO_DOWNLOAD", "1")  # conftest turns it off; every URL here is the dead port
-    for argv, code in ((["assets", "download"], 1), (["eval", "--robot", "k1_22dof", "--policy", __file__], 2)):
+    # A readable policy file (it is read before the robot), so eval gets as far as the robot's model.
+    policy = str(Path(__file__).resolve().parents[1] / "zoo" / "g1_23dof_seed_cpu" / "seed.onnx")
+    for argv, code in ((["assets", "download"], 1), (["eval", "--robot", "k1_22dof", "--policy", policy], 2)):
         assert main(argv) == code  # explicit download, then the automatic one on first use
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("error: Could not fetch robots/"), err
