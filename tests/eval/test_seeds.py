@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -57,7 +59,9 @@ def test_policy_for_another_robot_is_one_line(tmp_path, capsys):
 def test_missing_asset_is_one_line(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("GAITSPAN_ASSETS", str(tmp_path / "empty"))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    assert main(["eval", "--robot", "k1_22dof", "--policy", __file__, "--seconds", "1", "--warmup", "0"]) == 2
+    # A readable policy (policy files are read before the robot), so eval gets as far as the robot's model.
+    policy = Path(__file__).resolve().parents[2] / "zoo" / "g1_23dof_seed_cpu" / "seed.onnx"
+    assert main(["eval", "--robot", "k1_22dof", "--policy", str(policy), "--seconds", "1", "--warmup", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "GAITSPAN_ASSETS" in err[0] and "gaitspan assets download" in err[0]
 
