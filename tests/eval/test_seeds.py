@@ -78,4 +78,4 @@ def test_corrupt_checkpoint_is_one_line(assets, tmp_path, capsys):
     assert main(["train-seed", "--robot", "g1_29dof", "--steps", "1", "--seconds", "None", "--envs", "2",
                  "--threads", "1", "--resume", "--out", str(run)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "last.pt" in err[0] and "--resume" in err[0]
+    assert len(err) == 1 and "last.pt" in err[0] and "--overwrite" in err[0]  # the fix that is not refused
