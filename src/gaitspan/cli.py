@@ -597,6 +597,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # what a run had saved stays saved (runners checkpoint on Ctrl-C)
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        if int(os.environ.get("WORLD_SIZE", "1")) > 1:
+            # Under torchrun: a process group left to the interpreter's exit can abort it ("terminate called
+            # without an active exception", SIGABRT after a finished run), so it is destroyed here.
+            from gaitspan.train.distributed import shutdown
+
+            shutdown()
 
 
 if __name__ == "__main__":
