@@ -295,28 +295,25 @@ def results_path(kind: str, out: Path | None, policies: list[tuple[str, Path]], 
     return path
 
 
-def _is_tracked(path: Path) -> bool:
-    """A file git tracks (a zoo policy): results go under out/ then, not into the repository tree."""
+def _git_returncode(path: Path, *args: str) -> int | None:
+    """``git -C <path's folder> ARGS <path's name>``'s exit code; None without git (or if it hangs)."""
     import subprocess
 
     try:
-        done = subprocess.run(["git", "-C", str(path.parent), "ls-files", "--error-unmatch", path.name],
-                              capture_output=True, timeout=10)
+        return subprocess.run(["git", "-C", str(path.parent), *args, path.name], capture_output=True,
+                              timeout=10).returncode
     except (OSError, subprocess.SubprocessError):
-        return False
-    return done.returncode == 0
+        return None
+
+
+def _is_tracked(path: Path) -> bool:
+    """A file git tracks (a zoo policy): results go under out/ then, not into the repository tree."""
+    return _git_returncode(path, "ls-files", "--error-unmatch") == 0
 
 
 def _unignored_in_git(path: Path) -> bool:
     """Whether ``path`` lies in a git work tree and is not git-ignored there (results would show up in git status)."""
-    import subprocess
-
-    try:
-        done = subprocess.run(["git", "-C", str(path.parent), "check-ignore", "-q", path.name],
-                              capture_output=True, timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return done.returncode == 1  # 0: ignored, 1: not ignored, 128: not a work tree (or no git)
+    return _git_returncode(path, "check-ignore", "-q") == 1  # 0: ignored, 1: not ignored, 128: no work tree
 
 
 def _is_asset(path: Path) -> bool:

@@ -99,11 +99,12 @@ def stance_slip(
 
 
 def _compression_at(s: RewardState, level: int) -> Tensor:
-    return compression(s.leg_rate, s.foot_contact)[:, level]
+    return compression(s.leg_rate[:, level : level + 1], s.foot_contact)[:, 0]  # this level's legs only
 
 
 def _tracked_rebound_at(s: RewardState, level: int, sigma_track: float) -> Tensor:
-    return tracking_gate(s.base_lin_vel, s.command, sigma_track) * rebound(s.leg_rate, s.foot_contact)[:, level]
+    rate = s.leg_rate[:, level : level + 1]
+    return tracking_gate(s.base_lin_vel, s.command, sigma_track) * rebound(rate, s.foot_contact)[:, 0]
 
 
 def _touchdown(s: RewardState, sigma_td: float) -> Tensor:
