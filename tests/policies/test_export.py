@@ -74,7 +74,10 @@ def test_export_project_seed(tmp_path):
     _roundtrip(tmp_path, path, "g1_23dof")
 
 
-def test_export_grown_policy_one_graph(tmp_path, g1_seed_path):
+TRAINED_BOX = {"lin_vel_x": [0.0, 2.2], "lin_vel_y": [-0.3, 0.3], "ang_vel_yaw": [-0.5, 0.5]}
+
+
+def test_export_grown_policy_one_graph(tmp_path, capsys, g1_seed_path):
     cfg = GaitSpanActorConfig(residual_hidden_dims=(32, 16), residual_range=1.0)
     env = LocomotionEnv(EnvConfig(robot="g1_29dof", num_envs=1, nthread=1, wave_scales=cfg.wave_scales))
     seed = SeedPolicy.from_onnx(g1_seed_path, layout=env.layout)
@@ -83,12 +86,25 @@ def test_export_grown_policy_one_graph(tmp_path, g1_seed_path):
         for p in actor.parameters():
             p.add_(0.05 * torch.randn_like(p))
     low, high = env.action_bounds
-    payload = gaitspan_payload(actor, None, (low, high), seed_file=g1_seed_path)
+    payload = gaitspan_payload(actor, None, (low, high), seed_file=g1_seed_path, command_ranges=TRAINED_BOX,
+                               robot="g1_29dof")
     payload["env"] = {"wave_scales": list(cfg.wave_scales)}
     path = tmp_path / "grown.pt"
     torch.save(payload, path)
     meta = _roundtrip(tmp_path, path, "g1_29dof", cfg.wave_scales)
     assert "wave_phase" in meta["obs_layout"]
+    assert json.loads(meta["command_ranges"]) == TRAINED_BOX  # the box it was trained on, not the seed's
+    assert json.loads(meta["seed_command_ranges"])["lin_vel_x"] == [-1.0, 1.0]
+    assert [e["source"] for e in json.loads(meta["lineage"])] == ["fastsac_g1_29dof.onnx"]
+
+    # A grown policy that does not record its box is refused, naming the probe that records it.
+    del payload["command_ranges"]
+    torch.save(payload, path)
+    assert main(["export", "--policy", str(path), "--robot", "g1_29dof", "--out", str(tmp_path / "x.onnx")]) == 2
+    assert "record_trained_command_ranges.py" in capsys.readouterr().err
+    payload["env"]["commands"] = {**TRAINED_BOX, "resample_s": 10.0}  # older files: the env's commands
+    torch.save(payload, path)
+    assert main(["export", "--policy", str(path), "--robot", "g1_29dof", "--out", str(tmp_path / "x.onnx")]) == 0
 
 
 def test_export_rejects_another_robots_policy(tmp_path, capsys, g1_seed_path):

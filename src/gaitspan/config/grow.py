@@ -38,6 +38,22 @@ PAPER_ITERATIONS: dict[str, int] = {"g1": 50_000, "t1": 100_000, "k1": 100_000}
 CPU_SECONDS = 300.0  # the cpu preset's budget: the README's 5-minute quick look
 
 
+def running_target(max_speed: float) -> float:
+    """The commanded speed a run is judged at while it grows: 0.2 m/s inside the top of its command range, rounded to
+    0.01 m/s (2.0 at the default 2.2, the running target; 2.8 at --max-speed 3); half the range below 0.4 m/s."""
+    return round(max_speed - 0.2, 2) if max_speed >= 0.4 else round(max_speed / 2, 2)
+
+
+def summary_speeds(max_speed: float) -> tuple[float, ...]:
+    """The closing summary's speeds: every 0.5 m/s up to `running_target`, then the target itself
+    ((0.5, 1.0, 1.5, 2.0) at the default 2.2; (0.5, ..., 2.5, 2.8) at 3.0)."""
+    target = running_target(max_speed)
+    speeds = [0.5 * i for i in range(1, int(target / 0.5 + 1e-9) + 1)]
+    if not speeds or abs(speeds[-1] - target) > 1e-9:
+        speeds.append(target)
+    return tuple(speeds)
+
+
 def preset_budget(preset: str, robot: str) -> dict[str, Any]:
     """The budget a run gets when given neither --seconds nor --steps: cpu 300 s of wall-clock; paper the
     paper's iterations for the robot's family as env steps (G1 50,000, T1 and K1 100,000)."""
@@ -58,7 +74,8 @@ class Grow:
     robot: RobotName = "g1_29dof"
     """Embodiment."""
     seed_policy: Path | None = None
-    """Seed policy (.onnx or a project seed .pt); default: the robot's released Holosoma seed."""
+    """Seed policy (.onnx or a project seed .pt; or a grown policy.pt, frozen whole as the seed of a new growth
+    stage, its R_seed the box it was trained on); default: the robot's released Holosoma seed."""
     seed: int = 0
     """RNG seed of the env and the learner (fixes a CPU run)."""
     preset: Literal["cpu", "paper"] = "cpu"
@@ -88,7 +105,8 @@ class Grow:
     torch_threads: int = 0
     """Torch intra-op threads (0: torch's default). On a 2-core machine next to other work: 1."""
     max_speed: float = 2.2
-    """Top commanded forward speed (m/s): the command range and the memory's speed range [0, max_speed]."""
+    """Top commanded forward speed (m/s): the command range and the memory's speed range [0, max_speed]; the
+    snapshot probe and the closing summary go up to max_speed - 0.2 (`running_target`)."""
     terrain: Literal["flat", "mixed"] | None = None
     """Training ground: flat, or flat plus mildly uneven patches, as the paper trains (paper: mixed, cpu: flat)."""
     variant: Variant = "gaitspan"
@@ -155,9 +173,11 @@ class Grow:
     progress: bool = True
     """Progress bar."""
     snapshot_probe: bool = True
-    """At each snapshot, print the speed the policy reaches at cmd 2.0 (4 envs, 6 s, ~1 s)."""
+    """At each snapshot, print the speed the policy reaches at cmd max_speed - 0.2, 2.0 by default (4 envs, 6 s,
+    ~1 s)."""
     summary: bool = True
-    """At the end, evaluate grown vs seed at 0.5 / 1.0 / 1.5 / 2.0 m/s and print the table."""
+    """At the end, evaluate grown vs seed every 0.5 m/s up to max_speed - 0.2 (0.5 / 1.0 / 1.5 / 2.0 by default) and
+    print the table."""
     out: Path = Path("runs/grow")
     """Run folder: checkpoints, TensorBoard logs, config.json, policy.pt."""
 

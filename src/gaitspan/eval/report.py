@@ -29,6 +29,7 @@ from gaitspan.eval.sweep import (
     TABLE_COLUMNS,
     run_sweep,
     sweep_env,
+    trained_top_speed,
     write_metrics,
 )
 from gaitspan.eval.terrain import parse_terrain, run_terrain_table
@@ -39,7 +40,7 @@ if TYPE_CHECKING:
     import torch
 
 SPEED_FIGURES = ("tracking_error", "mean_flight_time", "mean_power", "mean_forward_velocity", "fall_rate")
-WAVE_SCALE_ATTRS = ("wave_scales", "scales", "rhythm_scales")  # where a GaitSpan policy may keep rho_k
+WAVE_SCALE_ATTRS = ("coefficient_scales", "wave_scales", "scales", "rhythm_scales")  # where a policy keeps rho_k
 
 
 # ----------------------------------------------------------------------------- running
@@ -76,7 +77,8 @@ def evaluate(policies: list[tuple[str, Path]], cfg: ReportConfig, progress: bool
 
 
 def embedded_seed(path: Path) -> tuple[bytes, str] | None:
-    """(file bytes, suffix) of the seed a grown GaitSpan checkpoint carries, None for any other policy file."""
+    """(file bytes, suffix) of the seed a grown GaitSpan checkpoint carries (a walking seed, or for a later growth
+    stage the grown policy it was grown from), None for any other policy file."""
     if Path(path).suffix not in (".pt", ".pth"):
         return None
     import io
@@ -94,9 +96,12 @@ def embedded_seed(path: Path) -> tuple[bytes, str] | None:
         return None
     if payload.get("seed_onnx") is not None:
         return bytes(payload["seed_onnx"]), ".onnx"
-    if payload.get("seed_checkpoint") is not None:
+    nested = payload.get("seed_checkpoint")
+    if nested is None:
+        nested = payload.get("seed_gaitspan")  # a grown seed: its own policy file, reported like any grown policy
+    if nested is not None:
         buffer = io.BytesIO()
-        torch.save(payload["seed_checkpoint"], buffer)
+        torch.save(nested, buffer)
         return buffer.getvalue(), ".pt"
     return None
 
@@ -134,14 +139,21 @@ def _steady_contact(rollout, warmup_s: float, window_s: float) -> np.ndarray:
     return rollout.contact[start : start + int(round(window_s / rollout.dt)), env]
 
 
-def plot_ramp_velocity(ramp: RampResult, out_path: Path, title: str | None = None) -> Path:
+def top_speed(results: dict) -> float:
+    """Where the report's OOD region starts: the largest trained top speed among its policies
+    (`sweep.trained_top_speed`; each table row is flagged against its own policy's)."""
+    return max(trained_top_speed(r["policy"]) for r in results.values())
+
+
+def plot_ramp_velocity(ramp: RampResult, out_path: Path, title: str | None = None,
+                       ood_from: float = IN_DISTRIBUTION_MAX) -> Path:
     """Commanded forward speed and measured base vx (env 0) over the ramp."""
     fig = Figure(figsize=(6.0, 2.6))
     ax = fig.add_subplot()
     vx = np.where(ramp.rollout.fallen[:, 0], np.nan, ramp.rollout.base_lin_vel[:, 0, 0])
     ax.plot(ramp.time, vx, color="tab:blue", linewidth=0.8, label="base vx")
     ax.plot(ramp.time, ramp.speed, color="k", linestyle="--", linewidth=1.0, label="command")
-    ax.axhline(IN_DISTRIBUTION_MAX, color="0.6", linewidth=0.6, linestyle=":")
+    ax.axhline(ood_from, color="0.6", linewidth=0.6, linestyle=":")
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Forward speed [m/s]")
     ax.legend(fontsize=8, frameon=False)
@@ -181,9 +193,10 @@ def make_figures(results: dict, cfg: ReportConfig, fig_dir: Path) -> dict[str, l
     sections: dict[str, list[tuple[str, Path]]] = {"Metrics vs commanded speed": [], "Contact timelines": [],
                                                    "Speed ramp": [], "GaitWave coefficients": []}
     dt = next(iter(next(iter(results.values()))["sweep"]["rollouts"].values())).dt
+    ood_from = top_speed(results)
     for metric in SPEED_FIGURES:
         flight = metric == "mean_flight_time"
-        png, _ = figures.plot_metric_vs_speed(metrics, metric, fig_dir / f"{metric}_vs_speed", ood_from=IN_DISTRIBUTION_MAX,
+        png, _ = figures.plot_metric_vs_speed(metrics, metric, fig_dir / f"{metric}_vs_speed", ood_from=ood_from,
                                               resolution=dt if flight else None)
         caption = figures.METRIC_LABELS.get(metric, metric)
         if flight:
@@ -203,7 +216,8 @@ def make_figures(results: dict, cfg: ReportConfig, fig_dir: Path) -> dict[str, l
         png, _ = figures.plot_contact_timeline(ramp.rollout.contact[:, 0], ramp.dt, fig_dir / f"ramp_contacts_{i}",
                                                title=f"{name}: contacts over the ramp")
         sections["Speed ramp"].append((f"{name}: contacts over the ramp", png))
-        png = plot_ramp_velocity(ramp, fig_dir / f"ramp_velocity_{i}.png", title=f"{name}: command vs base velocity")
+        png = plot_ramp_velocity(ramp, fig_dir / f"ramp_velocity_{i}.png", title=f"{name}: command vs base velocity",
+                                 ood_from=trained_top_speed(r["policy"]))
         sections["Speed ramp"].append((f"{name}: tracking over the ramp", png))
         grid = np.linspace(0.0, max(cfg.sweep.speeds), 51)
         coeff = _coefficients(r["policy"], grid)
@@ -249,11 +263,12 @@ def per_speed_table(per_key: Mapping[str, Mapping[float, Mapping]], first: str, 
     return _table(head, rows)
 
 
-def ramp_band_table(bands: Mapping[float, Mapping[str, float]], band: float = 0.5) -> str:
+def ramp_band_table(bands: Mapping[float, Mapping[str, float]], band: float = 0.5,
+                    ood_from: float = IN_DISTRIBUTION_MAX) -> str:
     cols = (("mean_forward_velocity", "v_fwd"), ("tracking_error", "track_err"), ("flight_fraction", "flight_frac"),
             ("mean_power", "power_W"), ("fall_rate", "falls"))
     rows = [([f"{c - band / 2:g} &ndash; {c + band / 2:g}", *(_num(m.get(k)) for k, _ in cols)],
-             "oodrow" if c - band / 2 >= IN_DISTRIBUTION_MAX else "") for c, m in bands.items()]
+             "oodrow" if c - band / 2 >= ood_from else "") for c, m in bands.items()]
     return _table(["command [m/s]", *(label for _, label in cols)], rows)
 
 
@@ -280,7 +295,7 @@ def render_html(results: dict, cfg: ReportConfig, sections: dict, command: str, 
     sw = cfg.sweep
     parts = [f"<h1>GaitSpan report: {html.escape(sw.robot)}</h1>",
              f"<p>Generated {datetime.datetime.now().isoformat(timespec='seconds')}. Speeds above "
-             f"{IN_DISTRIBUTION_MAX:g} m/s are outside GaitSpan's training range (<span class='ood'>OOD</span>). "
+             f"{top_speed(results):g} m/s are outside GaitSpan's training range (<span class='ood'>OOD</span>). "
              f"{sw.envs_per_speed} envs per speed, {sw.seconds:g} s each, metrics after {sw.warmup_s:g} s, "
              f"domain randomization {'on' if sw.randomization else 'off'}.</p>",
              "<h2>Command</h2>", f"<pre class='cmd'>{html.escape(command)}</pre>",
@@ -297,7 +312,7 @@ def render_html(results: dict, cfg: ReportConfig, sections: dict, command: str, 
         if title == "Speed ramp":
             for name, r in results.items():
                 parts += [f"<p>{html.escape(name)}: metrics per 0.5 m/s band of the ramp command</p>",
-                          ramp_band_table(r["ramp_bands"])]
+                          ramp_band_table(r["ramp_bands"], ood_from=trained_top_speed(r["policy"]))]
     if any("terrain" in r for r in results.values()):
         parts.append("<h2>Terrain robustness (not seen in training)</h2><p>Fall rate and tracking error [m/s] per "
                      "terrain and commanded speed; rows with falls in red.</p>")

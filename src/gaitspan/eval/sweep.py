@@ -55,6 +55,15 @@ def record_step(rec: dict[str, list[torch.Tensor]], env: LocomotionEnv, fallen: 
         rec.setdefault(name, []).append(value.clone())
 
 
+def trained_top_speed(policy) -> float:
+    """The top forward command a policy was trained on, above which a sweep speed is OOD: a grown policy's recorded
+    box (its --max-speed), else GaitSpan's default growth range (`IN_DISTRIBUTION_MAX`)."""
+    ranges = getattr(policy, "command_ranges", None)
+    if isinstance(ranges, dict) and "lin_vel_x" in ranges:
+        return float(ranges["lin_vel_x"][1])
+    return IN_DISTRIBUTION_MAX
+
+
 def match_observation(env: LocomotionEnv, policy) -> None:
     """A GaitSpan policy observes the GaitWave phase block of its scales; seeds observe none."""
     env.set_wave_scales(tuple(getattr(policy, "wave_scales", ())))
@@ -83,6 +92,7 @@ def run_sweep(policy: Policy, cfg: SweepConfig, env: LocomotionEnv | None = None
     arrays = {name: torch.stack(v).numpy() for name, v in rec.items()}
     cmd = np.broadcast_to(command.numpy(), (steps, env.num_envs, 3))
     results, rollouts = {}, {}
+    top = trained_top_speed(policy)
     for i, speed in enumerate(cfg.speeds):
         sl = slice(i * e, (i + 1) * e)
         rollout = Rollout(
@@ -91,7 +101,7 @@ def run_sweep(policy: Policy, cfg: SweepConfig, env: LocomotionEnv | None = None
             mass=np.full(e, env.total_mass), foot_pos=arrays["foot_pos"][:, sl], dt=env.dt,
         )
         metrics = summarize(rollout, warmup_s=cfg.warmup_s)
-        metrics["ood"] = bool(speed > IN_DISTRIBUTION_MAX)
+        metrics["ood"] = bool(speed > top)
         results[float(speed)] = metrics
         rollouts[float(speed)] = rollout
     return {"metrics": results, "rollouts": rollouts}

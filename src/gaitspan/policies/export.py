@@ -16,6 +16,9 @@ phase_scales, gait_period_s, control_dt_s, source, obs_layout:
     pd_control            tau = kp (target - q) - kd qdot per physics step, clipped to +-torque_limit
     physics_dt_s, substeps    physics step and physics steps per control step
     train_command_ranges  the command box the policy itself was trained on (grown: lin_vel_x [0, max_speed])
+    lineage               grown policies: the frozen ancestors, walking seed first (policies.lineage)
+    seed_wave_scales, query_scales   grown from a grown seed: the seed's own scales sigma_k and the rho_j it is
+                          queried at (wave_phase.scales is their composite rho_j * sigma_k, j-major)
     reset_state           the state the policy starts from (root pose, joints at default_pose, zero velocity)
     termination           the fall test of the project's env
     mujoco_scene          the edits that turn the robot's MJCF into the simulated model (floor, actuators, ...)
@@ -25,16 +28,17 @@ phase_scales, gait_period_s, control_dt_s, source, obs_layout:
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from gaitspan.config.env import CommandConfig, EnvConfig
+from gaitspan.config.env import EnvConfig
 from gaitspan.envs.gait import PHASE_OFFSET, STANDING_THRESHOLD
 from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsLayout
 from gaitspan.policies.gaitspan_actor import GaitSpanPolicy
+from gaitspan.policies.grown_seed import FIX_RANGES
+from gaitspan.policies.lineage import trained_command_ranges
 from gaitspan.policies.loading import PolicyLoadError, _read_checkpoint
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.robots import RobotSpec, get_robot
@@ -75,30 +79,24 @@ def load_for_export(path: Path, robot: str) -> torch.nn.Module:
 
 
 def training_env(path: Path, policy: torch.nn.Module) -> tuple[dict[str, Any], str]:
-    """(EnvConfig fields the policy was trained with, where they came from).
+    """(EnvConfig fields the policy was trained with, where its command box came from).
 
-    A grown policy records them in payload["env"] (commands, control_dt, ...; older files: wave_scales only);
-    failing that, the run folder's config.json ("env"); failing that, `gaitspan grow`'s own env (its growth
-    command box up to the memory's speed_max, which grow sets to --max-speed). A seed: its metadata's box.
+    A grown policy records its box in payload["command_ranges"] (files from before: payload["env"]["commands"]) and
+    the rest in payload["env"] (control_dt, ...; the defaults where absent). A grown policy that records no box is
+    refused (PolicyLoadError naming the probe that writes it): the box is what a deployer and a later growth stage
+    (its R_seed) rely on, so it is read from the file, never guessed. A seed: its metadata's box.
     """
     defaults = dataclasses.asdict(EnvConfig())
     if path.suffix != ".onnx":
         payload = _read_checkpoint(path)
         if payload.get("kind") == "gaitspan":
+            ranges, where = trained_command_ranges(payload)
+            if ranges is None:
+                raise PolicyLoadError(f"{path}: cannot state the command box this grown policy was trained on ({where});"
+                                      f" record it with `python {FIX_RANGES} {path} --config RUN/config.json`")
             recorded = dict(payload.get("env") or {})
-            if "commands" in recorded:
-                return {**defaults, **recorded}, "policy file (env)"
-            config = path.parent / "config.json"
-            if config.is_file():
-                try:
-                    env = json.loads(config.read_text()).get("env")
-                except (OSError, ValueError):
-                    env = None
-                if isinstance(env, dict) and "commands" in env:
-                    return {**defaults, **env, **recorded}, f"{config.name} of the run (env)"
-            speed_max = payload["actor_config"]["cfg"].get("memory", {}).get("speed_max", 2.2)
-            commands = dataclasses.asdict(CommandConfig.growth(float(speed_max)))
-            return {**defaults, **recorded, "commands": commands}, f"gaitspan grow default (max_speed {speed_max:g})"
+            commands = {**defaults["commands"], **dict(recorded.get("commands") or {}), **ranges}
+            return {**defaults, **recorded, "commands": commands}, f"policy file ({where})"
     ranges = policy.metadata.command_ranges or {}
     commands = {**defaults["commands"], **{k: list(v) for k, v in ranges.items()}}
     return {**defaults, "commands": commands}, "seed metadata (command_ranges)"
@@ -219,9 +217,15 @@ def export_policy(path: str | Path, robot: str, out: str | Path) -> Path:
         **deployment_metadata(policy, spec, env, env_source),
     }
     # command_ranges is the box the exported policy was trained on (a grown policy's, not its seed's [-1, 1]);
-    # the seed's own box stays readable as seed_command_ranges.
-    seed_ranges = dict(policy.metadata.command_ranges or {}) if policy.wave_scales else None
+    # its seed's own box (R_seed) stays readable as seed_command_ranges, and its frozen ancestors as lineage.
+    grown = isinstance(policy, GaitSpanPolicy)
+    seed_ranges = dict(policy.metadata.command_ranges or {}) if grown else None
     extra["command_ranges"] = extra["train_command_ranges"]
     if seed_ranges:
         extra["seed_command_ranges"] = seed_ranges
+    if grown and policy.lineage is not None:
+        extra["lineage"] = policy.lineage
+    if grown and policy.actor.seed_scales:  # a grown seed: the block it reads per query, and where it is queried
+        extra["seed_wave_scales"] = list(policy.actor.seed_scales)
+        extra["query_scales"] = list(policy.actor.query_scales)
     return policy.export_onnx(Path(out), extra_metadata=extra, dynamic_batch=True)

@@ -13,6 +13,12 @@ sits (in training a wave_cache block of the seed's waves follows, `train.grow.Se
 the *raw* observation with its phase features replaced per scale and its command clamped into its trained box
 (R_seed); the memory and the residual read the *normalised* observation and the true command.
 
+The seed may itself be a grown policy (`policies.grown_seed.GrownSeed`) that observes its own wave_phase block
+for its scales sigma_k (sigma_0 = 1). Query j at rho_j then needs that block at rho_j * sigma_k, so the env
+encodes the composite scales [rho_j * sigma_k for j for k] (`envs.gait.composite_scales`, `wave_scales`) and
+query j reads the base layout with the phase of (j, k=0) followed by slab j. For a plain seed sigma = (1,) and
+the composite list is rho: the layout and every result are those of a plain seed.
+
 Why additive: the normalised blend is a convex combination of walking waves and cannot make a stride longer
 than the seed's; the paper's a_seed + sum_{k>=1} alpha_k a^(k) falls at once at alpha = beta (the measurements:
 notes/DESIGN-NOTES.md, "Composition is additive"). The additive form with every coefficient (including a gain
@@ -38,10 +44,11 @@ import torch
 from torch import nn
 
 from gaitspan.algos.networks import GaussianActor
-from gaitspan.envs.gait import split_wave_phase_features
+from gaitspan.envs.gait import composite_scales, split_wave_phase_features
 from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsBlocks, ObsLayout, ObsTerm
-from gaitspan.errors import ObservationSizeError
+from gaitspan.errors import GaitSpanError, ObservationSizeError
 from gaitspan.policies.gaitwave import DEFAULT_SCALES, CoefficientMemory, MemoryConfig
+from gaitspan.policies.lineage import plain_ranges, seed_lineage, trained_command_ranges
 from gaitspan.policies.seed import FrozenMLP, SeedPolicy, export_onnx
 from gaitspan.safe_io import PolicyLoadError, check_plain, load_plain
 
@@ -55,7 +62,7 @@ _VARIANT_MEMORY = {"single_scale_16": dict(resolutions=(16,)), "global": dict(re
 def phase_schedule_weights(speed: torch.Tensor, scales: tuple[float, ...], walk_speed: float = 1.0,
                            top_speed: float = 2.2) -> torch.Tensor:
     """(N, K) wave weights of the hard-coded phase-scaling baseline: rho(v) = 1 up to walk_speed, then linear to
-    the largest scale at top_speed; the weight is the linear blend of the two scales around rho (one-hot at a
+    the largest scale at top_speed (the actor passes its memory's speed_max, i.e. --max-speed); the weight is the linear blend of the two scales around rho (one-hot at a
     scale). A fixed schedule with nothing learned: what GaitWave's memory replaces."""
     rho_max = max(scales)
     frac = ((speed - walk_speed) / max(top_speed - walk_speed, 1e-6)).clamp(0.0, 1.0)
@@ -106,8 +113,16 @@ class GaitSpanActorConfig:
 
     @property
     def wave_scales(self) -> tuple[float, ...]:
-        """The scales the env must encode in its wave_phase block (none for vanilla)."""
+        """The scales the actor queries its seed at, and what the env encodes for a plain seed (none for vanilla)."""
         return () if self.variant == "vanilla" else tuple(self.scales)
+
+    def observed_wave_scales(self, seed_scales: tuple[float, ...] = ()) -> tuple[float, ...]:
+        """The scales the env must encode for a seed that observes its own block at ``seed_scales`` (sigma; empty
+        for a plain seed): the composite [rho_j * sigma_k] (`envs.gait.composite_scales`). A vanilla actor queries a
+        grown seed once, at rho = 1, so it needs the seed's own block."""
+        if not seed_scales:
+            return self.wave_scales
+        return composite_scales(self.wave_scales or (1.0,), seed_scales)
 
     def memory_config(self) -> MemoryConfig | None:
         """The coefficient memory's config with the variant's resolutions and retrieval; None for variants without
@@ -142,15 +157,22 @@ class GaitSpanActor(nn.Module):
         self.cfg = cfg = cfg or GaitSpanActorConfig()
         self.seed = seed  # frozen: buffers only, always eval
         self.layout = layout = layout if layout is not None else seed.layout
-        if layout.dim != seed.obs_dim:
-            raise ObservationSizeError(f"seed layout has width {layout.dim}, seed expects {seed.obs_dim}")
+        # sigma_k: the scales whose wave_phase block the seed itself reads after its layout (none for a plain seed,
+        # a grown seed's own); the seed's width says the same, so a mismatch is an error, not a guess.
+        self.seed_scales = tuple(float(s) for s in getattr(seed, "wave_scales", ()))
+        seed_width = layout.dim + WAVE_PHASE_PER_SCALE * len(self.seed_scales)
+        if seed_width != seed.obs_dim:
+            raise ObservationSizeError(f"seed layout has width {layout.dim} and the seed's own wave_phase block "
+                                       f"{seed_width - layout.dim}, but the seed expects {seed.obs_dim}")
         if action_dim != seed.action_dim:
             raise ValueError(f"actor has {action_dim} actions but the seed outputs {seed.action_dim}")
         self.obs_dim, self.action_dim = obs_dim, action_dim
-        self.scales = cfg.wave_scales
+        self.scales = cfg.wave_scales  # rho_j: the waves the memory weighs (none for vanilla)
+        self.query_scales = self.scales or ((1.0,) if self.seed_scales else ())  # where the seed is queried
+        self.wave_scales = cfg.observed_wave_scales(self.seed_scales)  # the env's wave_phase block
         self.num_waves = max(len(self.scales), 1)
         wave_start = layout.dim if cfg.wave_phase_start is None else cfg.wave_phase_start
-        wave_end = wave_start + WAVE_PHASE_PER_SCALE * len(self.scales)
+        wave_end = wave_start + WAVE_PHASE_PER_SCALE * len(self.wave_scales)
         if obs_dim < max(layout.dim, wave_end):
             raise ObservationSizeError(
                 f"actor observation of width {obs_dim} cannot hold the seed layout ({layout.dim}) and the "
@@ -197,24 +219,31 @@ class GaitSpanActor(nn.Module):
         return obs_norm[..., self.memory_state_columns]
 
     def seed_observations(self, obs_raw: torch.Tensor) -> torch.Tensor:
-        """(K, N, D) what the seed sees: its raw observation, command clamped, phase features per scale."""
+        """(K, N, D) what the seed sees per query scale: its raw observation, command clamped, the phase features
+        of the query and, for a grown seed, the query's slab of the composite wave_phase block."""
         seed_cmd = torch.maximum(torch.minimum(self.command(obs_raw), self.command_high), self.command_low)
         obs = self.layout.with_command(obs_raw[..., self.obs_blocks.seed], seed_cmd)
-        if not self.scales:
+        if not self.wave_scales:
             return obs[None]
-        sin, cos = split_wave_phase_features(obs_raw[..., self.obs_blocks.wave_phase], len(self.scales))  # (N, K, 2)
+        queries, per_query = len(self.query_scales), max(len(self.seed_scales), 1)
+        block = obs_raw[..., self.obs_blocks.wave_phase]  # (N, 4 * queries * per_query), query-major
+        sin, cos = split_wave_phase_features(block, queries * per_query)  # (N, queries * per_query, 2)
+        # The seed's own rhythm in query j is composite scale (j, k=0) = rho_j * 1.
+        sin, cos = sin[..., ::per_query, :], cos[..., ::per_query, :]  # (N, queries, 2)
         # Written as features, not through with_phase(atan2(sin, cos)): at rho = 1 the seed then sees its own
         # observation bit for bit.
-        out = obs[None].expand(len(self.scales), *obs.shape).clone()
+        out = obs[None].expand(queries, *obs.shape).clone()
         for name, value in (("sin_phase", sin), ("cos_phase", cos)):
             out[..., self.layout.slice(name)] = value.transpose(0, 1) * self.layout.scale(name)
+        if self.seed_scales:  # a grown seed reads its own block after its layout: slab j, its scales times rho_j
+            out = torch.cat([out, block.unflatten(-1, (queries, -1)).transpose(0, 1)], dim=-1)
         return out
 
     def seed_waves(self, obs_raw: torch.Tensor) -> torch.Tensor:
         """(K, N, A) canonical action waves: the frozen seed on all K * N observations in one call."""
         with torch.no_grad(), torch.autocast(device_type=obs_raw.device.type, enabled=False):
             obs = self.seed_observations(obs_raw.float())
-            return self.seed(obs.reshape(-1, self.layout.dim)).reshape(*obs.shape[:-1], self.action_dim)
+            return self.seed(obs.reshape(-1, self.seed.obs_dim)).reshape(*obs.shape[:-1], self.action_dim)
 
     # ------------------------------------------------------------------------------------------- outputs
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -237,7 +266,7 @@ class GaitSpanActor(nn.Module):
         command = self.command(obs_raw)
         if self.cfg.variant == "hardcoded_phase_scaling":
             speed = torch.linalg.vector_norm(command[..., :2], dim=-1)
-            alpha = phase_schedule_weights(speed, self.scales).to(a_seed.dtype)
+            alpha = phase_schedule_weights(speed, self.scales, top_speed=self.cfg.memory.speed_max).to(a_seed.dtype)
             a_wave = torch.einsum("nk,kna->na", alpha, a_seed)
         elif self.memory is None:
             alpha = torch.ones(obs_raw.shape[0], 1, dtype=a_seed.dtype, device=a_seed.device)
@@ -290,7 +319,7 @@ class GaitSpanActor(nn.Module):
     def obs_layout(self) -> ObsLayout:
         """The full actor observation as a layout (seed terms, then wave_phase), for export metadata."""
         terms, wave = list(self.layout.terms), self.obs_blocks.wave_phase
-        if self.scales and wave.start == self.obs_blocks.seed.stop:
+        if self.wave_scales and wave.start == self.obs_blocks.seed.stop:
             terms.append(ObsTerm("wave_phase", wave.stop - wave.start))
         return ObsLayout(tuple(terms))
 
@@ -307,9 +336,13 @@ class GaitSpanPolicy(nn.Module):
     def __init__(
         self, actor: GaitSpanActor, obs_mean: torch.Tensor | None, obs_std: torch.Tensor | None,
         action_low: torch.Tensor, action_high: torch.Tensor, obs_eps: float = 1e-2, obs_clip: float = 10.0,
+        command_ranges: Mapping[str, Any] | None = None, lineage: list[dict[str, Any]] | None = None,
     ) -> None:
         super().__init__()
         self.actor = actor
+        # The box this policy was trained on (None: not recorded) and its frozen ancestors (policies.lineage).
+        self.command_ranges = dict(command_ranges) if command_ranges is not None else None
+        self.lineage = lineage
         self.normalize_obs = obs_mean is not None
         size = actor.obs_dim
         self.register_buffer("obs_mean", torch.zeros(size) if obs_mean is None else torch.as_tensor(obs_mean).float())
@@ -348,8 +381,14 @@ class GaitSpanPolicy(nn.Module):
 
     @property
     def wave_scales(self) -> tuple[float, ...]:
-        """The phase scales whose wave_phase block this policy observes (empty for the vanilla variant)."""
-        return tuple(self.actor.scales)
+        """The phase scales whose wave_phase block this policy observes (empty for the vanilla variant of a plain
+        seed; the composite rho_j * sigma_k over a grown seed)."""
+        return tuple(self.actor.wave_scales)
+
+    @property
+    def coefficient_scales(self) -> tuple[float, ...]:
+        """rho_k of the waves `coefficient_field` weighs (one column each; the vanilla variant's one wave: 1)."""
+        return tuple(self.actor.scales) or (1.0,)
 
     def check_robot(self, joint_names, robot_name: str = "robot") -> None:
         """JointMismatchError unless ``joint_names`` is the seed's joint order."""
@@ -382,15 +421,19 @@ class GaitSpanPolicy(nn.Module):
 def gaitspan_payload(
     actor: GaitSpanActor, obs_norm: Mapping[str, torch.Tensor] | nn.Module | None,
     bounds: tuple[torch.Tensor, torch.Tensor], seed_file: str | Path | None = None,
+    command_ranges: Mapping[str, Any] | None = None, robot: str | None = None,
 ) -> dict[str, Any]:
     """The checkpoint dict `load_gaitspan_policy` reads: plain data only (tensors, numbers, strings, bytes,
     lists, dicts), so it is torch.save'd and read back with weights_only=True (gaitspan.safe_io).
 
     Keys: format, kind='gaitspan', actor_config (GaitSpanActor.config_dict()), actor_state_dict (includes
-    the seed's buffers; loading rebuilds the seed from its embedded file instead), obs_norm ({'mean', 'var', 'eps', 'clip'} or None), bounds ({'low', 'high'}), and the
-    seed's structure: 'seed_onnx' (the ONNX file's bytes) + 'seed_source', or 'seed_checkpoint' (the dict
-    `save_seed_checkpoint` writes). `seed_file` is the seed's file; needed for an ONNX seed, optional for a
-    project (MLP) seed, which is described from the module itself.
+    the seed's buffers; loading rebuilds the seed from its embedded file instead), obs_norm ({'mean', 'var', 'eps',
+    'clip'} or None), bounds ({'low', 'high'}), and the seed's structure: 'seed_onnx' (the ONNX file's bytes) +
+    'seed_source', 'seed_checkpoint' (the dict `save_seed_checkpoint` writes), or for a grown seed
+    'seed_gaitspan' (its own policy payload, nested) + 'seed_source'. `seed_file` is the seed's file; needed for an
+    ONNX seed, optional for a project (MLP) seed, which is described from the module itself.
+    Then what the file says about itself (`policies.lineage`): command_ranges (the box it was trained on, when
+    given), seed_command_ranges (its seed's box, R_seed), lineage (its frozen ancestors) and robot (when given).
     """
     if isinstance(obs_norm, nn.Module):  # an EmpiricalNormalizer
         obs_norm = {"mean": obs_norm.mean, "var": obs_norm.var, "eps": obs_norm.eps, "clip": obs_norm.clip}
@@ -405,7 +448,9 @@ def gaitspan_payload(
                    "high": torch.as_tensor(bounds[1]).detach().cpu().float()},
     }
     seed = actor.seed
-    if seed_file is not None and Path(seed_file).suffix == ".onnx":
+    if getattr(seed, "payload", None) is not None:  # a grown seed (policies.grown_seed.GrownSeed)
+        payload["seed_gaitspan"], payload["seed_source"] = seed.payload, seed.metadata.source
+    elif seed_file is not None and Path(seed_file).suffix == ".onnx":
         payload["seed_onnx"], payload["seed_source"] = Path(seed_file).read_bytes(), Path(seed_file).name
     elif seed_file is not None:
         payload["seed_checkpoint"] = load_plain(seed_file, what="seed policy")
@@ -418,12 +463,27 @@ def gaitspan_payload(
         }
     else:
         raise ValueError("an ONNX seed cannot be described from the module: pass seed_file (the .onnx path)")
+    if command_ranges is not None:
+        payload["command_ranges"] = plain_ranges(command_ranges)
+    payload["seed_command_ranges"] = plain_ranges(seed.metadata.command_ranges)
+    payload["lineage"] = seed_lineage(seed, robot)
+    if robot is not None:
+        payload["robot"] = robot
     check_plain(payload, "GaitSpan policy")  # fail here, not when someone loads the file
     return payload
 
 
 def _seed_from_payload(payload: Mapping[str, Any], layout: ObsLayout) -> SeedPolicy:
-    """Rebuild the seed through SeedPolicy's own loaders (via a temporary file, so validation is shared)."""
+    """Rebuild the seed through SeedPolicy's own loaders (via a temporary file, so validation is shared); a grown
+    seed from its nested payload."""
+    if payload.get("seed_gaitspan") is not None:
+        from gaitspan.policies.grown_seed import GrownSeed
+
+        try:
+            return GrownSeed.from_payload(payload["seed_gaitspan"], str(payload.get("seed_source", "seed.pt")),
+                                          lineage=payload.get("lineage"))
+        except GaitSpanError as err:
+            raise PolicyLoadError(f"embedded grown seed: {err}") from None
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "seed"
         try:
@@ -440,7 +500,7 @@ def _seed_from_payload(payload: Mapping[str, Any], layout: ObsLayout) -> SeedPol
                 return SeedPolicy.from_checkpoint(path, layout=layout)
         except Exception as err:  # the message names the temporary file: say what it was instead
             raise PolicyLoadError(f"embedded seed: {str(err).replace(str(path), path.name)}") from None
-    raise PolicyLoadError("GaitSpan checkpoint carries no seed ('seed_onnx' or 'seed_checkpoint')")
+    raise PolicyLoadError("GaitSpan checkpoint carries no seed ('seed_onnx', 'seed_checkpoint' or 'seed_gaitspan')")
 
 
 def load_gaitspan_actor(payload: Mapping[str, Any]) -> GaitSpanActor:
@@ -485,4 +545,7 @@ def load_gaitspan_policy(payload: Mapping[str, Any]) -> GaitSpanPolicy:
         low, high = (bounds["low"], bounds["high"]) if isinstance(bounds, Mapping) else bounds
     except KeyError as err:
         raise PolicyLoadError(f"GaitSpan policy is missing key {err} (in obs_norm or bounds)") from None
-    return GaitSpanPolicy(actor, mean, std, torch.as_tensor(low), torch.as_tensor(high), eps, clip)
+    ranges, _ = trained_command_ranges(payload)
+    lineage = payload.get("lineage")
+    return GaitSpanPolicy(actor, mean, std, torch.as_tensor(low), torch.as_tensor(high), eps, clip,
+                          command_ranges=ranges, lineage=list(lineage) if lineage is not None else None)

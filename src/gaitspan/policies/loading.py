@@ -16,9 +16,10 @@ from gaitspan.safe_io import PolicyLoadError, UnreadableFileError, load_plain
 
 __all__ = ["PolicyLoadError", "check_policy_files", "load_policy", "parse_policy_args"]
 
-# Keys a grown policy must carry besides its seed ('seed_onnx' or 'seed_checkpoint'), and in its actor_config.
+# Keys a grown policy must carry besides its seed (one of SEED_KEYS), and in its actor_config.
 GAITSPAN_KEYS = ("actor_config", "actor_state_dict", "bounds")
 ACTOR_CONFIG_KEYS = ("layout", "obs_dim", "action_dim", "cfg")
+SEED_KEYS = ("seed_onnx", "seed_checkpoint", "seed_gaitspan")  # a walking seed's file, or a grown seed's payload
 
 
 def parse_policy_args(args: tuple[str, ...] | list[str]) -> list[tuple[str, Path]]:
@@ -67,8 +68,8 @@ def _read_checkpoint(path: Path) -> dict:
                               "(or resume training from it with --resume)")
     if payload.get("kind") == "gaitspan":
         missing = [k for k in GAITSPAN_KEYS if k not in payload]
-        if payload.get("seed_onnx") is None and payload.get("seed_checkpoint") is None:
-            missing.append("seed_onnx or seed_checkpoint")
+        if all(payload.get(key) is None for key in SEED_KEYS):
+            missing.append(" or ".join(SEED_KEYS))
         config = payload.get("actor_config")
         if isinstance(config, dict):
             missing += [f"actor_config.{k}" for k in ACTOR_CONFIG_KEYS if k not in config]

@@ -39,6 +39,10 @@ class UnsupportedOnnxOpError(OnnxPolicyError):
     """The graph uses an op outside `SUPPORTED_OPS`."""
 
 
+class GrownOnnxPolicyError(OnnxPolicyError):
+    """An exported grown GaitSpan policy: a deployment graph (seed, waves, memory, residual), not an MLP to lift."""
+
+
 @dataclass
 class OnnxMLP:
     """An MLP lifted out of an ONNX graph: `MLPSpec` arguments, the `FrozenMLP` state dict and the file's metadata."""
@@ -63,6 +67,13 @@ def load_onnx_model(path: str | Path) -> onnx.ModelProto:
     tensors = [*model.graph.initializer, *(a.t for n in model.graph.node for a in n.attribute if a.HasField("t"))]
     if any(t.data_location == onnx.TensorProto.EXTERNAL for t in tensors):
         raise OnnxPolicyError(f"{source}: tensors in external data files are not supported (save it as one file)")
+    props = {p.key: p.value for p in model.metadata_props}
+    if "gaitspan_actor_config" in props:  # written by GaitSpanPolicy.export_onnx
+        exported_from = props.get("source", "policy.pt")
+        raise GrownOnnxPolicyError(
+            f"{source} is a grown GaitSpan policy exported for deployment; GaitSpan reads back only MLP graphs, so "
+            f"pass the .pt it was exported from (its metadata names {exported_from})"
+        )
     for node in model.graph.node:
         if node.domain not in ("", "ai.onnx") or node.op_type not in SUPPORTED_OPS:
             op = node.op_type if node.domain in ("", "ai.onnx") else f"{node.domain}::{node.op_type}"

@@ -23,6 +23,7 @@ from torch import nn
 
 from gaitspan.envs.observations import ObsLayout, ObsTerm
 from gaitspan.errors import GaitSpanError, ObservationSizeError
+from gaitspan.policies.lineage import file_sha256
 from gaitspan.policies.onnx_mlp import OnnxPolicyError, UnsupportedOnnxOpError, export_onnx, read_onnx_mlp
 
 __all__ = [
@@ -214,6 +215,7 @@ class SeedPolicy(nn.Module):
     """Frozen seed actor: forward(obs (..., obs_dim)) -> raw action (..., action_dim)."""
 
     wave_scales: tuple[float, ...] = ()  # observes its own layout only, no GaitWave phase block (as the baselines)
+    sha256: str | None = None  # of the file it was loaded from (a grown policy's lineage names its seed by it)
 
     def __init__(self, actor: nn.Module, metadata: SeedMetadata, layout: ObsLayout | None = None) -> None:
         super().__init__()
@@ -239,7 +241,9 @@ class SeedPolicy(nn.Module):
         if layout is None and isinstance(mlp.metadata.get("obs_layout"), dict):
             layout = ObsLayout.from_dict(mlp.metadata["obs_layout"])
         metadata = SeedMetadata.from_dict(mlp.metadata, Path(path).name, spec.obs_dim, spec.action_dim)
-        return cls(FrozenMLP(spec, mlp.state_dict), metadata, layout)
+        seed = cls(FrozenMLP(spec, mlp.state_dict), metadata, layout)
+        seed.sha256 = file_sha256(path)
+        return seed
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, layout: ObsLayout | None = None) -> SeedPolicy:
@@ -266,7 +270,9 @@ class SeedPolicy(nn.Module):
             raise SeedCheckpointError(f"{path}: seed checkpoint is missing key {err}") from None
         except (TypeError, ValueError) as err:
             raise SeedCheckpointError(f"{path}: {err}") from None
-        return cls(actor, SeedMetadata.from_dict(meta, Path(path).name, spec.obs_dim, spec.action_dim), layout)
+        seed = cls(actor, SeedMetadata.from_dict(meta, Path(path).name, spec.obs_dim, spec.action_dim), layout)
+        seed.sha256 = file_sha256(path)
+        return seed
 
     # ---------------------------------------------------------------------------------------------- interface
     @property

@@ -15,12 +15,13 @@ from pathlib import Path
 import torch
 
 from gaitspan.config.env import CommandConfig, EnvConfig
-from gaitspan.config.grow import Grow
+from gaitspan.config.grow import Grow, running_target, summary_speeds
 from gaitspan.config.rewards import GateConfig, HSlipConfig, TaskRewardConfig
 from gaitspan.errors import GaitSpanError
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
 from gaitspan.policies.gaitwave import MemoryConfig
+from gaitspan.policies.grown_seed import GrownSeed, is_grown_policy_file
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
 from gaitspan.train.objective import GrowthObjective
@@ -30,7 +31,8 @@ from gaitspan.train.snapshots import write_snapshot
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed"]
+__all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed",
+           "observe_seed_scales"]
 
 
 def actor_config(cfg: Grow, residual_hidden_dims: tuple[int, ...]) -> GaitSpanActorConfig:
@@ -113,6 +115,7 @@ def run_grow(cfg: Grow) -> int:
     env = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
     seed_path = seed_file(cfg.seed_policy, env)
     seed = load_seed(seed_path, env)
+    observe_seed_scales(env, actor_cfg, seed)
     actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
     env = SeedWaveEnv(env, actor)
     hook = GrowthObjective(actor, cfg.anchor, env.env)  # the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
@@ -137,7 +140,7 @@ def run_grow(cfg: Grow) -> int:
     if cfg.summary:
         from gaitspan.eval.summary import grow_summary
 
-        print(grow_summary(cfg.robot, path, seed_path, threads=max(cfg.threads, 1)))
+        print(grow_summary(cfg.robot, path, seed_path, speeds=summary_speeds(cfg.max_speed), threads=max(cfg.threads, 1)))
     return 0
 
 
@@ -164,13 +167,27 @@ def seed_file(path: Path | None, env: LocomotionEnv) -> Path:
     return Path(path) if path is not None else released_seed(env.spec.name)
 
 
-def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy:
-    """The frozen seed from ``path`` (.onnx, or a project seed .pt; None: the released one), checked to drive ``env``'s
-    joints."""
+def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy | GrownSeed:
+    """The frozen seed from ``path`` (.onnx, a project seed .pt, or a grown policy.pt, which is frozen whole as the
+    seed of a new stage; None: the released one), checked to drive ``env``'s joints. A grown policy's ONNX export is
+    refused in one line naming its .pt (`onnx_mlp.GrownOnnxPolicyError`)."""
     path = seed_file(path, env)
-    seed = SeedPolicy.from_onnx(path, layout=env.layout) if path.suffix == ".onnx" else SeedPolicy.from_checkpoint(path)
+    if path.suffix == ".onnx":
+        seed = SeedPolicy.from_onnx(path, layout=env.layout)
+    elif is_grown_policy_file(path):
+        seed = GrownSeed.from_file(path)
+    else:
+        seed = SeedPolicy.from_checkpoint(path)
     seed.check_robot(env.spec.joint_names, env.spec.name)
     return seed
+
+
+def observe_seed_scales(env: LocomotionEnv, actor_cfg: GaitSpanActorConfig, seed: SeedPolicy | GrownSeed) -> None:
+    """Give ``env`` the wave_phase block the actor needs over ``seed``: for a grown seed the composite scales
+    rho_j * sigma_k (`GaitSpanActorConfig.observed_wave_scales`); a plain seed's are the config's, left as built."""
+    scales = actor_cfg.observed_wave_scales(tuple(getattr(seed, "wave_scales", ())))
+    if scales != tuple(env.cfg.wave_scales):
+        env.set_wave_scales(scales)
 
 
 class SeedWaveEnv:
@@ -230,10 +247,11 @@ def policy_payload(runner, actor: GaitSpanActor, seed_file: Path) -> dict:
     agent = runner.agent
     norm, cols = agent.obs_normalizer, actor.obs_blocks.actor  # the wave_cache columns are training-only
     obs_norm = {"mean": norm.mean[cols], "var": norm.var[cols], "eps": norm.eps, "clip": norm.clip}
-    payload = gaitspan_payload(actor, obs_norm, (agent.action_low, agent.action_high),
-                               seed_file=seed_file if seed_file.suffix == ".onnx" else None)
-    payload["robot"] = runner.env.spec.name
     env_cfg = runner.env.cfg
+    # command_ranges: the box this policy is trained on, R_seed should it become a seed (policies.lineage).
+    payload = gaitspan_payload(actor, obs_norm, (agent.action_low, agent.action_high),
+                               seed_file=seed_file if seed_file.suffix == ".onnx" else None,
+                               command_ranges=dataclasses.asdict(env_cfg.commands), robot=runner.env.spec.name)
     # What a deployer needs to know of the training env (gaitspan export writes it into the ONNX metadata).
     payload["env"] = {"wave_scales": list(env_cfg.wave_scales), "commands": dataclasses.asdict(env_cfg.commands),
                       "control_dt": env_cfg.control_dt, "substeps": env_cfg.substeps,
@@ -260,13 +278,14 @@ def _train_entry(runner) -> dict:
 
 class Snapshots:
     """Writes OUT/snapshots/step_N.pt every `snapshot_minutes` of training (for benchmarks/learning_speed.py), and
-    prints the speed the snapshot reaches at cmd 2.0 (`speed_probe`), so growth shows while it happens."""
+    prints the speed the snapshot reaches at the run's running target (`SpeedProbe` at `config.grow.running_target`,
+    cmd 2.0 at the default --max-speed 2.2), so growth shows while it happens."""
 
     def __init__(self, cfg: Grow, actor: GaitSpanActor, seed_path: Path):
         self.out, self.actor, self.seed_path = cfg.out, actor, seed_path
         self.every_s = 60.0 * cfg.snapshot_minutes
         self.last = time.perf_counter()
-        self.probe = SpeedProbe(cfg.robot, min(cfg.max_speed, 2.0)) if cfg.snapshot_probe else None
+        self.probe = SpeedProbe(cfg.robot, running_target(cfg.max_speed)) if cfg.snapshot_probe else None
 
     def __call__(self, runner, force: bool = False) -> None:
         if not ddp.is_main() or (self.every_s <= 0 and not force):
