@@ -110,3 +110,33 @@ def test_export_grown_policy_one_graph(tmp_path, capsys, g1_seed_path):
 def test_export_rejects_another_robots_policy(tmp_path, capsys, g1_seed_path):
     assert main(["export", "--policy", str(g1_seed_path), "--robot", "t1_29dof", "--out", str(tmp_path / "x.onnx")]) == 2
     assert "t1_29dof" in capsys.readouterr().err
+
+
+def test_export_of_a_policy_grown_from_a_grown_seed(tmp_path, g1_seed_path):
+    """Stage 2 (grown from a grown policy.pt) goes through the same export and onnxruntime parity as stage 1."""
+    from gaitspan.policies.grown_seed import GrownSeed
+
+    torch.manual_seed(0)
+    cfg = GaitSpanActorConfig(residual_hidden_dims=(32, 16), residual_range=1.0)
+    env = LocomotionEnv(EnvConfig(robot="g1_29dof", num_envs=1, nthread=1, wave_scales=cfg.wave_scales))
+    stage1 = GaitSpanActor(SeedPolicy.from_onnx(g1_seed_path, layout=env.layout), env.layout, env.num_obs,
+                           env.num_actions, cfg)
+    with torch.no_grad():
+        for p in stage1.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    bounds = env.action_bounds
+    torch.save(gaitspan_payload(stage1, None, bounds, seed_file=g1_seed_path, command_ranges=TRAINED_BOX,
+                                robot="g1_29dof"), tmp_path / "stage1.pt")
+    grown = GrownSeed.from_file(tmp_path / "stage1.pt")
+    scales = cfg.observed_wave_scales(grown.wave_scales)
+    stage2 = GaitSpanActor(grown, env.layout, env.layout.dim + 4 * len(scales), env.num_actions, cfg)
+    with torch.no_grad():
+        for p in stage2.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    box = {**TRAINED_BOX, "lin_vel_x": [0.0, 3.0]}
+    torch.save(gaitspan_payload(stage2, None, bounds, command_ranges=box, robot="g1_29dof"), tmp_path / "stage2.pt")
+    meta = _roundtrip(tmp_path, tmp_path / "stage2.pt", "g1_29dof", scales)
+    assert json.loads(meta["obs_dim"]) == 100 + 4 * 16
+    assert json.loads(meta["command_ranges"]) == box and json.loads(meta["seed_command_ranges"]) == TRAINED_BOX
+    assert [e["source"] for e in json.loads(meta["lineage"])] == ["fastsac_g1_29dof.onnx", "stage1.pt"]
+    assert json.loads(meta["seed_wave_scales"]) == list(cfg.scales) == json.loads(meta["query_scales"])
