@@ -172,9 +172,11 @@ def test_rejected_files_are_one_error_line(assets, tmp_path, capsys):
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(GROWN.read_bytes()[:1000])
     cases.append((eval_args(truncated), [f"cannot read policy {truncated}"]))
-    # A grown policy as the seed of `grow`: another kind of file.
-    cases.append((["grow", SEED_POLICY_FLAG, str(GROWN), "--envs", "2", "--steps", "1", "--out", str(tmp_path / "g")],
-                  [str(GROWN), "not a GaitSpan seed checkpoint", "'gaitspan'"]))
+    # A grown policy as the seed of `grow` is a new growth stage, but only if it says which box it was trained on.
+    no_box = tmp_path / "no_box.pt"
+    torch.save({k: v for k, v in grown.items() if k not in ("command_ranges", "env")}, no_box)
+    cases.append((["grow", SEED_POLICY_FLAG, str(no_box), "--envs", "2", "--steps", "1", "--out", str(tmp_path / "g")],
+                  [str(no_box), "does not say which command box", "record_trained_command_ranges.py"]))
     for argv, fragments in cases:
         capsys.readouterr()
         assert main(argv) == 2, argv
