@@ -199,6 +199,41 @@ def time_to_target(series: Sequence[dict], targets: Targets = Targets(),
     return None
 
 
+CONFIRM_NAME = "learning_speed_confirm.json"
+CONFIRM_SET = EvalSet(speeds=(0.5, 2.0), envs=32, seconds=20.0)  # one env is 3 % of a fall rate, not 12.5 %
+
+
+def confirm_time_to_target(run: dict, confirm_set: EvalSet = CONFIRM_SET, targets: Targets = Targets(),
+                           log: Callable[[str], None] = print) -> dict[str, Any] | None:
+    """The first snapshot that meets the target with the walking check on the yardstick *and* on the larger
+    ``confirm_set`` (its own seed baseline), or None. Candidates are the yardstick's passing snapshots in
+    wall-clock order; each confirmation eval is cached in RUN_DIR/learning_speed_confirm.json."""
+    if not run.get("seed_baseline"):
+        return None
+    run_dir, seed_yardstick = Path(run["run_dir"]), run["seed_baseline"]["metrics"]
+    path = run_dir / CONFIRM_NAME
+    cache = json.loads(path.read_text()) if path.is_file() else {}
+    if cache.get("eval") != confirm_set.key():
+        cache = {"eval": confirm_set.key(), "seed_metrics": None, "snapshots": {}}
+    for entry in sorted(run["series"], key=lambda e: e["wall_clock_s"]):
+        if not meets_target(entry["metrics"], targets, seed_yardstick):
+            continue
+        snapshot = run_dir / "snapshots" / entry["snapshot"]
+        if cache["seed_metrics"] is None:
+            cache["seed_metrics"] = evaluate_seed(read_snapshot(snapshot), confirm_set)["metrics"]
+            _write_json(path, cache)
+        if entry["snapshot"] not in cache["snapshots"]:
+            cache["snapshots"][entry["snapshot"]] = evaluate_policy_file(snapshot, run["robot"], confirm_set)
+            _write_json(path, cache)
+            log(f"  {run_dir.name} confirm {entry['snapshot']} ({confirm_set.envs} envs x {confirm_set.seconds:g} s): "
+                f"{_summary(cache['snapshots'][entry['snapshot']])}")
+        metrics = cache["snapshots"][entry["snapshot"]]
+        if meets_target(metrics, targets, cache["seed_metrics"]):
+            return {**{k: entry[k] for k in ("wall_clock_s", "env_steps", "global_step")},
+                    "snapshot": entry["snapshot"], "metrics": metrics, "seed_metrics": cache["seed_metrics"]}
+    return None
+
+
 # ------------------------------------------------------------------------------------------ figure
 PANELS = (  # (speed, metric, title)
     (0.5, "tracking_error", "tracking error @ 0.5 m/s [m/s]"),
@@ -308,11 +343,12 @@ def write_outputs(summary: dict[str, Any], out_dir: Path) -> list[Path]:
             plot_learning_speed(summary["runs"], out_dir / "learning_speed_steps.png", "steps", targets, note)]
 
 
-def time_to_run_record(summary: dict[str, Any], machine: str, load: int) -> dict[str, Any]:
+def time_to_run_record(summary: dict[str, Any], machine: str, load: int, confirm: bool = False) -> dict[str, Any]:
     """``zoo/learning_speed/time_to_run.json``: per run (RNG seed) whether and when it met the running target with
     the walking check, from the runs' config.json (command, preset, seed) and the yardstick's series.
 
-    ``load``: how many other training runs shared the machine's cores while these ran.
+    ``load``: how many other training runs shared the machine's cores while these ran. ``confirm``: each run also
+    gets ``confirmed``, the first passing snapshot that passes again on 32 envs x 20 s (`confirm_time_to_target`).
     """
     runs, commands, presets = [], [], set()
     for r in summary["runs"]:
@@ -326,13 +362,25 @@ def time_to_run_record(summary: dict[str, Any], machine: str, load: int) -> dict
                      "env_steps_to_target": None if t is None else int(t["env_steps"]),
                      "snapshots": len(r["series"]),
                      "last_snapshot_s": max((e["wall_clock_s"] for e in r["series"]), default=None)})
+        if confirm:
+            c = confirm_time_to_target(r)
+            runs[-1]["confirmed"] = {"eval": CONFIRM_SET.key(), "reached": c is not None,
+                                     "time_to_target_s": None if c is None else float(c["wall_clock_s"]),
+                                     "env_steps_to_target": None if c is None else int(c["env_steps"]),
+                                     "snapshot": None if c is None else c["snapshot"],
+                                     "metrics": None if c is None else c["metrics"]}
     # The median over all runs; a run that never reached counts as slower than every run that did.
     times = [run["time_to_target_s"] if run["reached"] else math.inf for run in runs]
     median = float(np.median(times)) if times else math.inf
-    return {"format": "gaitspan-time-to-run-v1", "preset": presets.pop() if len(presets) == 1 else sorted(presets),
+    record = {"format": "gaitspan-time-to-run-v1", "preset": presets.pop() if len(presets) == 1 else sorted(presets),
             "command": commands[0] if len(set(commands)) <= 1 else commands, "machine": machine, "load": load,
             "eval": summary["eval"], "targets": summary["targets"], "runs": runs,
             "median_time_to_target_s": median if math.isfinite(median) else None}
+    if confirm:
+        times = [r["confirmed"]["time_to_target_s"] if r["confirmed"]["reached"] else math.inf for r in runs]
+        median = float(np.median(times)) if times else math.inf
+        record["median_confirmed_time_to_target_s"] = median if math.isfinite(median) else None
+    return record
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -353,6 +401,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--time-to-run", type=Path, default=None,
                         help="also write this time_to_run.json (one entry per run: seed, reached, time and env steps "
                              "to the target with the walking check)")
+    parser.add_argument("--confirm", action="store_true",
+                        help="for --time-to-run: confirm each run's first passing snapshot on 32 envs x 20 s (0.5 and "
+                             "2.0 m/s, its own seed baseline); a failing one hands on to the next passing snapshot")
     parser.add_argument("--machine", default="x86_64, 2 CPU cores, no GPU", help="for --time-to-run")
     parser.add_argument("--load", type=int, default=1,
                         help="for --time-to-run: how many other training runs shared the cores")
@@ -376,7 +427,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{r['label']}: {len(r['series'])} snapshots, time to target " + (
                     "not reached" if t is None else f"{t['wall_clock_s'] / 3600:.2f} h ({t['env_steps']:,} env steps)"))
             if args.time_to_run is not None:
-                record = time_to_run_record(summary, args.machine, args.load)
+                record = time_to_run_record(summary, args.machine, args.load, args.confirm)
                 _write_json(args.time_to_run, record)
                 paths.append(args.time_to_run)
             print("wrote " + ", ".join(map(str, paths)))

@@ -114,6 +114,37 @@ def test_time_to_run_record_lists_every_seed_and_the_median(tmp_path):
         "median_time_to_target_s"] is None  # two of three never reached
 
 
+def test_confirmation_hands_on_to_the_next_passing_snapshot_and_caches(tmp_path, monkeypatch):
+    """A yardstick pass that falls on the larger eval set is not the time to target; the next passing snapshot
+    that also passes there is. Each snapshot is confirmed once (cached)."""
+    bench = _bench()
+    seed = {"0.5": {"tracking_error": 0.15, "mean_flight_time": 0.0, "fall_rate": 0.0}}
+    series = [_entry(1.0, 64000, 0.9, 0.0, 0.0), _entry(2.0, 128000, 0.28, 0.07, 0.0),
+              _entry(3.0, 192000, 0.27, 0.07, 0.0), _entry(4.0, 256000, 0.26, 0.07, 0.0)]
+    for i, e in enumerate(series):
+        e["snapshot"] = f"step_{i}.pt"
+    confirm = {"step_1.pt": _entry(0, 0, 0.28, 0.07, 0.19)["metrics"],  # 19 % falls on 32 envs x 20 s
+               "step_2.pt": _entry(0, 0, 0.29, 0.06, 0.03)["metrics"]}
+    calls = []
+    monkeypatch.setattr(bench, "read_snapshot", lambda path: {"robot": "g1_29dof"})
+    monkeypatch.setattr(bench, "evaluate_seed", lambda payload, eval_set: {"source": "s", "metrics": seed})
+    monkeypatch.setattr(bench, "evaluate_policy_file",
+                        lambda path, robot, eval_set: calls.append(path.name) or confirm[path.name])
+    run = {"run_dir": str(tmp_path), "robot": "g1_29dof", "series": series,
+           "seed_baseline": {"source": "s", "metrics": seed}}
+    got = bench.confirm_time_to_target(run, log=lambda msg: None)
+    assert (got["snapshot"], got["wall_clock_s"], got["env_steps"]) == ("step_2.pt", 3 * 3600.0, 192000)
+    assert calls == ["step_1.pt", "step_2.pt"]
+    assert bench.confirm_time_to_target(run, log=lambda msg: None)["snapshot"] == "step_2.pt"
+    assert calls == ["step_1.pt", "step_2.pt"]  # cached: nothing evaluated twice
+    confirm["step_2.pt"] = confirm["step_1.pt"]
+    (tmp_path / bench.CONFIRM_NAME).unlink()
+    calls.clear()
+    confirm["step_3.pt"] = confirm["step_1.pt"]
+    assert bench.confirm_time_to_target(run, log=lambda msg: None) is None  # none passes on the larger set
+    assert calls == ["step_1.pt", "step_2.pt", "step_3.pt"]
+
+
 # ------------------------------------------------------------------------------------------ figure
 def test_plot_writes_a_png_from_synthetic_runs(tmp_path):
     bench = _bench()
