@@ -74,7 +74,7 @@ def main() -> None:
     print(f"updates/s     {runner.num_updates / loop:10.1f}   (critic gradient steps, batch {cfg.batch_size}"
           f"{' x2 mirrored' if runner.agent.symmetry else ''})")
     print(f"loop {loop:.2f}s of {wall:.2f}s wall (rest: setup, reset, final checkpoint)")
-    labels = {"env": "physics + env", "act": "inference", "update": "learning", "hook": "hook", "other": "other"}
+    labels = {"env": "physics + env", "act": "inference", "update": "learning", "other": "other"}
     for name, share in runner.timer_shares().items():
         print(f"  {labels.get(name, name):14s} {100 * share:5.1f}%  {runner.timers[name]:8.3f}s")
 

@@ -21,47 +21,35 @@ STEPS, ENVS = 50, 16
 def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray]:
     """name -> (steps, envs) float64 of each named term, 'total', and 'actions' (steps, envs, A)."""
     from gaitspan.config.grow import Grow
+    from gaitspan.envs.growth_env import GrowthEnv
     from gaitspan.envs.locomotion import LocomotionEnv
     from gaitspan.policies.gaitspan_actor import GaitSpanActor
-    from gaitspan.train.grow import SeedWaveEnv, actor_config, grow_env_config, learner, load_seed
-    from gaitspan.train.objective import GrowthObjective
+    from gaitspan.train.grow import actor_config, grow_env_config, learner, load_seed
+    from gaitspan.train.objective import CoefficientAnchorLoss
     from gaitspan.train.runner_base import RunConfig
 
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as out:
         cfg = Grow(robot="g1_29dof", seed=0, envs=envs, threads=1, torch_threads=1, steps=steps, progress=False,
                    snapshot_minutes=0.0, summary=False, out=Path(out)).resolved()
-        # As run_grow builds a run (before the redesign).
+        # As run_grow builds a run.
         agent_cfg, runner_cls = learner(cfg)
         actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
         loco = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
         actor = GaitSpanActor(load_seed(None, loco), loco.layout, loco.num_obs, loco.num_actions, actor_cfg)
-        env = SeedWaveEnv(loco, actor)
-        hook = GrowthObjective(actor, cfg.anchor, loco)
+        env = GrowthEnv(loco, actor, cfg.anchor)
         runner = runner_cls(env, agent_cfg, RunConfig(steps=steps, seed=cfg.seed, progress_bar=False), cfg.out,
-                            actor=actor, hook=hook, auxiliary_loss=hook.coefficient_anchor)
+                            actor=actor, auxiliary_loss=CoefficientAnchorLoss(actor, cfg.anchor))
         agent = runner.agent
-        captured: dict[str, torch.Tensor] = {}
-        sa_contributions = hook.sa_contributions
-
-        def capture(parts, actions, info):
-            sa = sa_contributions(parts, actions, info)
-            captured.update(info["reward_terms"])
-            captured.update(sa)
-            return sa
-
-        hook.sa_contributions = capture
         rows: dict[str, list] = {}
         loco.set_training_progress(0.0)
         obs, priv = env.reset()
-        hook.on_reset()
         agent.observe(obs, priv)
         for _ in range(steps):
-            actions = agent.explore(obs, priv)
-            next_obs, next_priv, reward, done, info = env.step(actions)
-            captured.clear()
-            total, _ = hook.on_step(obs, actions, next_obs, reward, done, info)
-            for name, value in {**captured, "total": total, "actions": actions}.items():
+            actions, parts = agent.explore(obs, priv)
+            next_obs, next_priv, total, done, info = env.step(actions, parts)
+            # info["reward_terms"]: the env's task + H-SLIP terms and the SA group, which sum to the total.
+            for name, value in {**info["reward_terms"], "total": total, "actions": actions}.items():
                 rows.setdefault(name, []).append(value.double().numpy().copy())
             agent.observe(next_obs, next_priv)
             obs, priv = next_obs, next_priv

@@ -63,7 +63,7 @@ class PointMassReach:
             self.progress[:] = torch.randint(0, self.episode_length, (self.num_envs,), device=self.device)
         return self._observations()
 
-    def step(self, actions: torch.Tensor):
+    def step(self, actions: torch.Tensor, parts=None):  # parts: the actor's outputs, not read here
         force = actions.clamp(-1.0, 1.0)
         self.vel += self.dt * (4.0 * force - self.vel)
         self.pos += self.dt * self.vel

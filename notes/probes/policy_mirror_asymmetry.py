@@ -34,7 +34,7 @@ with torch.no_grad():
             # the mirrored state's own seed waves vs the mirrored cache (the seed's asymmetry)
             own = actor.seed_waves(obs_m[:, env.obs_blocks.actor])[0]
             rows["seed_wave"].append((own - env.mirror_actions(parts["a_seed"][0])).abs().mean(-1))
-        obs, priv, *_ = env.step(agent.act(obs))
+        obs, priv, *_ = env.step(agent.clip_actions(mu), parts)  # agent.act(obs), with the parts it came from
 data = {k: torch.cat(v) for k, v in rows.items()}
 for lo, hi in ((0.0, 0.8), (0.8, 1.4), (1.4, 3.0)):
     m = (data["speed"] >= lo) & (data["speed"] < hi)

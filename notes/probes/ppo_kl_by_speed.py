@@ -15,7 +15,6 @@ import torch
 from grow_checkpoint import load_grow_run
 
 from gaitspan.algos.ppo import gaussian_kl
-from gaitspan.train.objective import GrowthObjective
 
 parser = argparse.ArgumentParser()
 parser.add_argument("run", type=Path)
@@ -23,14 +22,11 @@ parser.add_argument("--envs", type=int, default=64)
 args = parser.parse_args()
 cfg, env, actor, agent = load_grow_run(args.run, args.envs)
 ppo_cfg = agent.cfg
-hook = GrowthObjective(actor, cfg.anchor, env.env)
-hook.bind(agent)
 obs, priv = env.reset()
 with torch.no_grad():
     for _ in range(ppo_cfg.num_steps_per_env):
-        actions = agent.explore(obs, priv)
-        next_obs, next_priv, reward, done, info = env.step(actions)
-        reward, _ = hook.on_step(obs, actions, next_obs, reward, done, info)
+        actions, parts = agent.explore(obs, priv)
+        next_obs, next_priv, reward, done, info = env.step(actions, parts)  # the growth env's whole reward
         agent.process_env_step(reward, done, info["time_outs"])
         obs, priv = next_obs, next_priv
     agent.compute_returns(priv)

@@ -2,7 +2,7 @@
 
 Rolls the seed in the G1 / T1 env (randomisation off, commands of the walking range) and compares
 seed(mirror(obs)) with mirror(seed(obs)): a small relative error says the mirror maps are right and the
-mirrored wave cache (SeedWaveEnv.mirror_obs) is close to the mirrored state's own waves.
+mirrored wave cache (GrowthEnv.mirror_obs) is close to the mirrored state's own waves.
 
     python notes/probes/seed_mirror_symmetry.py --robot g1_29dof
 """

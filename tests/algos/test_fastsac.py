@@ -126,7 +126,7 @@ def test_squashed_actions_stay_within_asymmetric_bounds_and_log_prob_matches_tor
         agent.actor.mean_head.bias.copy_(torch.tensor([0.3, -0.4]))
         torch.manual_seed(0)
         obs = torch.randn(256, 4)
-        actions, log_prob = agent._sample(obs)
+        actions, log_prob, _ = agent._sample(obs)
         mean, log_std = agent.actor(obs)
         reference = TransformedDistribution(
             Normal(mean, log_std.exp()), [TanhTransform(), AffineTransform(agent.action_bias, agent.action_scale)]
@@ -189,7 +189,7 @@ def test_train_step_updates_on_mirrored_doubled_batches():
     buffer = agent.make_replay_buffer(env.num_envs)
     obs, priv = env.reset()
     for _ in range(10):
-        actions = agent.explore(obs)
+        actions, _ = agent.explore(obs)
         next_obs, next_priv, reward, done, _ = env.step(actions)
         buffer.add(obs, priv, actions, reward, torch.zeros(4), next_obs, next_priv)
         obs, priv = next_obs, next_priv
@@ -272,6 +272,25 @@ def test_composed_actor_gets_raw_obs_and_acts_within_its_bound_around_its_base()
     actions = agent.act(obs)
     torch.testing.assert_close(seen[-1], obs)
     assert ((actions - 0.5).abs() <= 0.1 + 1e-6).all()
+
+
+def test_explore_returns_the_parts_of_the_pass_it_acted_with():
+    """explore() gives (actions, parts): the composed actor runs once and its parts travel to env.step."""
+    calls = []
+
+    class CountingActor(OffsetActor):
+        def forward_parts(self, obs_norm, obs_raw):
+            calls.append(obs_raw)
+            return super().forward_parts(obs_norm, obs_raw)
+
+    agent = FastSAC(3, 4, 2, tiny_cfg(), actor=CountingActor(torch.tensor([0.5, -0.9])))
+    obs = torch.randn(6, 3)
+    actions, parts = agent.explore(obs)
+    assert len(calls) == 1 and calls[0] is obs and actions.shape == (6, 2)
+    expected = agent.actor.residual(agent.obs_normalizer(obs))
+    torch.testing.assert_close(parts["mean"], expected[0])
+    torch.testing.assert_close(parts["a_wave"], torch.tensor([[0.5, -0.9]] * 6))
+    assert FastSAC(3, 4, 2, tiny_cfg()).explore(obs)[1] is None  # a plain actor has no parts
 
 
 def test_actor_warmup_updates_only_the_critic():

@@ -14,8 +14,8 @@ from gaitspan.algos.ppo import PPO, PPOConfig, gaussian_log_prob, ppo_preset
 from gaitspan.train.checkpoint import load_checkpoint, save_checkpoint
 from gaitspan.train.onpolicy_runner import OnPolicyRunner
 from gaitspan.train.checkpoint import CHECKPOINT_NAME
+from gaitspan.envs.vec_env import REWARD_STATE_KEY
 from gaitspan.train.runner_base import RunConfig
-from gaitspan.train.hooks import TrainingHook
 
 
 pytestmark = pytest.mark.usefixtures("single_thread")  # conftest: one torch thread per test
@@ -59,7 +59,7 @@ def test_ppo_learns_point_mass_reach_and_beats_random(tmp_path):
     runner = OnPolicyRunner(PointMassReach(64), tiny_cfg(init_noise_log_std=0.0), run_cfg(steps=480), tmp_path)
     result = runner.learn()
     assert result.status == "steps" and runner.global_step == 480 and runner.iteration == 480 // 24
-    assert set(runner.timer_shares()) == {"env", "act", "update", "hook", "other"}
+    assert set(runner.timer_shares()) == {"env", "act", "update", "other"}
     assert {"rollout/episode_return", "train/surrogate_loss", "train/value_loss", "train/approx_kl",
             "perf/env_steps_per_s", "perf/share_update"} <= set(runner.last_log)
     env = PointMassReach(256, random_start_progress=False)
@@ -104,9 +104,9 @@ def collect(agent: PPO, env: PointMassReach) -> torch.Tensor:
     obs, priv = env.reset()
     env_actions = []
     for _ in range(agent.cfg.num_steps_per_env):
-        actions = agent.explore(obs, priv)
+        actions, parts = agent.explore(obs, priv)
         env_actions.append(actions)
-        obs, priv, reward, done, info = env.step(actions)
+        obs, priv, reward, done, info = env.step(actions, parts)
         agent.process_env_step(reward, done, info["time_outs"], info["observations_next"][1])
         agent.observe(obs, priv)
     agent.compute_returns(priv)
@@ -178,50 +178,49 @@ def test_auxiliary_loss_gets_both_observations_and_acts_on_the_actor():
     assert float(metrics["auxiliary_loss"]) > 0 and 1.0 < float(actor.gain.detach()) <= 3.0
 
 
-class ScaledRewardHook(TrainingHook):
-    """Reshapes the reward from the actions (like the self-anchor terms) and counts its calls."""
+class ActionPenaltyReach(PointMassReach):
+    """Reshapes its reward from the actions it executes (as the growth env's SA terms do) and keeps a reward state
+    of its own (its step count) under REWARD_STATE_KEY of its state_dict, as the growth env keeps the SA state."""
 
-    def __init__(self):
-        self.calls, self.agent = 0, None
+    def __init__(self, num_envs: int):
+        super().__init__(num_envs)
+        self.calls = 0
 
-    def bind(self, agent):
-        self.agent = agent
-
-    def on_step(self, obs, actions, next_obs, reward, done, info):
+    def step(self, actions, parts=None):
+        obs, priv, reward, done, info = super().step(actions)
         self.calls += 1
         penalty = 0.01 * actions.square().sum(-1)
-        return reward - penalty, {"penalty": penalty.mean()}
+        info["metrics"] = {"penalty": penalty.mean()}
+        return obs, priv, reward - penalty, done, info
 
     def state_dict(self):
-        return {"calls": self.calls}
+        return {**super().state_dict(), REWARD_STATE_KEY: {"calls": self.calls}}
 
     def load_state_dict(self, state):
-        self.calls = int(state["calls"])
+        super().load_state_dict(state)
+        self.calls = int(state[REWARD_STATE_KEY]["calls"])
 
 
 def test_resume_continues_and_matches_an_uninterrupted_two_call_run_exactly(tmp_path):
     cfg = tiny_cfg(init_noise_log_std=0.0, desired_kl=0.002)  # a small KL target: the learning rate adapts
-    first_hook = ScaledRewardHook()
-    first = OnPolicyRunner(PointMassReach(16), cfg, run_cfg(steps=96, seed=3), tmp_path / "a", hook=first_hook)
-    assert first_hook.agent is first.agent
-    assert first.learn().global_step == 96
+    first = OnPolicyRunner(ActionPenaltyReach(16), cfg, run_cfg(steps=96, seed=3), tmp_path / "a")
+    assert first.learn().global_step == 96 and "train/penalty" in first.last_log
     saved = load_checkpoint(tmp_path / "a" / CHECKPOINT_NAME)
     assert saved["algo"] == "ppo" and saved["global_step"] == 96 and saved["iteration"] == 4
-    assert saved["hook"] == {"calls": 96} and saved["env"]["total_steps"] == 96
+    assert saved["env"] == {"total_steps": 96, REWARD_STATE_KEY: {"calls": 96}} and "hook" not in saved
     assert saved["agent"]["learning_rate"] < cfg.learning_rate
     assert isinstance(saved["agent_cfg"]["critic_hidden_dims"], list)  # weights_only-safe types only
 
-    env, hook = PointMassReach(16), ScaledRewardHook()
-    resumed = OnPolicyRunner(env, cfg, run_cfg(steps=192, seed=3, resume=True), tmp_path / "a", hook=hook)
-    assert resumed.global_step == 96 and hook.calls == 96
+    env = ActionPenaltyReach(16)
+    resumed = OnPolicyRunner(env, cfg, run_cfg(steps=192, seed=3, resume=True), tmp_path / "a")
+    assert resumed.global_step == 96 and env.calls == 96
     iterations = []
     resumed.callbacks.append(lambda runner: iterations.append(runner.iteration))
-    assert resumed.learn().global_step == 192 and env.total_steps == 192 and hook.calls == 192
+    assert resumed.learn().global_step == 192 and env.total_steps == 192 and env.calls == 192
     assert iterations == [5, 6, 7, 8]
 
     # The same run without the interruption: one runner, two learn() calls (each starts with env.reset()).
-    straight = OnPolicyRunner(PointMassReach(16), cfg, run_cfg(steps=96, seed=3), tmp_path / "b",
-                              hook=ScaledRewardHook())
+    straight = OnPolicyRunner(ActionPenaltyReach(16), cfg, run_cfg(steps=96, seed=3), tmp_path / "b")
     straight.learn()
     straight.run_cfg.steps = 192
     straight.learn()
@@ -231,6 +230,22 @@ def test_resume_continues_and_matches_an_uninterrupted_two_call_run_exactly(tmp_
     torch.testing.assert_close(a["noise_log_std"], b["noise_log_std"], rtol=0, atol=0)
     assert a["learning_rate"] == b["learning_rate"] and a["num_gradient_steps"] == b["num_gradient_steps"] == 8 * 20
     assert resumed.wall_seconds > first.wall_seconds  # wall-clock is counted over resumes
+
+
+def test_a_checkpoint_written_before_issue_23_hands_its_hook_state_to_the_env(tmp_path):
+    """Until issue #23 a runner hook held the reward state and last.pt kept it under "hook": such a checkpoint
+    resumes with that state in the env (under REWARD_STATE_KEY) and continues as the same run."""
+    cfg = tiny_cfg()
+    OnPolicyRunner(ActionPenaltyReach(16), cfg, run_cfg(steps=48, seed=3), tmp_path).learn()
+    saved = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    saved["hook"] = saved["env"].pop(REWARD_STATE_KEY)  # the layout such a checkpoint has
+    save_checkpoint(tmp_path / CHECKPOINT_NAME, saved)
+    env = ActionPenaltyReach(16)
+    resumed = OnPolicyRunner(env, cfg, run_cfg(steps=96, seed=3, resume=True), tmp_path)
+    assert resumed.global_step == 48 and env.total_steps == 48 and env.calls == 48
+    assert resumed.learn().global_step == 96 and env.calls == 96
+    rewritten = load_checkpoint(tmp_path / CHECKPOINT_NAME)
+    assert "hook" not in rewritten and rewritten["env"][REWARD_STATE_KEY] == {"calls": 96}
 
 
 def test_resume_refuses_a_checkpoint_of_another_algorithm(tmp_path):
@@ -265,7 +280,7 @@ def _one_update(env, cfg, seed=0):
     obs, priv = env.reset()
     agent.observe(obs, priv)
     for _ in range(cfg.num_steps_per_env):
-        actions = agent.explore(obs, priv)
+        actions, _ = agent.explore(obs, priv)
         obs, priv, reward, done, info = env.step(actions)
         agent.process_env_step(reward, done, info["time_outs"])
         agent.observe(obs, priv)
@@ -292,7 +307,7 @@ def test_mirrored_half_starts_at_ratio_one_and_mirrors_the_actions():
     agent = PPO.from_env(env, cfg)
     obs, priv = env.reset()
     for _ in range(cfg.num_steps_per_env):
-        actions = agent.explore(obs, priv)
+        actions, _ = agent.explore(obs, priv)
         obs, priv, reward, done, info = env.step(actions)
         agent.process_env_step(reward, done, info["time_outs"])
     flat = agent.storage.flat()
@@ -337,9 +352,9 @@ def test_symmetry_without_mirror_functions_is_refused():
         PPO(env.num_obs, env.num_privileged_obs, env.num_actions, 4, tiny_cfg(symmetry_augmentation=True))
 
 
-def test_explore_keeps_the_parts_it_acted_with_for_the_objective():
-    """The SA terms read agent.last_parts: the composed actor runs once per env step, and they are the parts
-    of the very observation the env step was acted on."""
+def test_explore_returns_the_parts_it_acted_with_for_the_env():
+    """explore() hands back the composed actor's parts of the very pass the actions came from (the growth env's SA
+    terms read them), so the actor runs once per env step."""
     env = PointMassReach(8)
     actor = FakeComposedActor(env.num_obs, env.num_actions)
     agent = PPO.from_env(env, tiny_cfg(), actor)
@@ -348,9 +363,12 @@ def test_explore_keeps_the_parts_it_acted_with_for_the_objective():
     calls = []
     original = actor.forward_parts
     actor.forward_parts = lambda *a: calls.append(1) or original(*a)
-    agent.explore(obs, priv)
+    actions, parts = agent.explore(obs, priv)
     assert len(calls) == 1
     expected = original(agent.normalize(obs), obs)
     for key, value in expected.items():
-        torch.testing.assert_close(agent.last_parts[key], value)
+        torch.testing.assert_close(parts[key], value)
+    torch.testing.assert_close(actions, agent.clip_actions(agent._pending["actions"]))
     assert agent._pending["mu"].shape == expected["a_wave"].shape
+    plain = PPO.from_env(env, tiny_cfg())
+    assert plain.explore(obs, priv)[1] is None  # a plain actor has no parts

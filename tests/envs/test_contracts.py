@@ -7,11 +7,12 @@ import torch
 from toy_envs import PointMassReach
 
 from gaitspan.config.env import EnvConfig
+from gaitspan.config.rewards import AnchorConfig
+from gaitspan.envs.growth_env import GrowthEnv
 from gaitspan.envs.gait import scaled_phases, wave_phase_features
 from gaitspan.envs.locomotion import PRIVILEGED_TERMS, LocomotionEnv
 from gaitspan.envs.observations import ObsBlocks
 from gaitspan.envs.vec_env import MirroredEnv, VecEnv
-from gaitspan.train.grow import SeedWaveEnv
 
 SCALES = (1.0, 1.25, 1.5, 2.0)
 
@@ -19,13 +20,12 @@ SCALES = (1.0, 1.25, 1.5, 2.0)
 @pytest.fixture(scope="module")
 def wrapped(make_grow_setup):
     env, _, actor = make_grow_setup(envs=3, residual_hidden_dims=(16,))
-    return SeedWaveEnv(env, actor)
+    return GrowthEnv(env, actor, AnchorConfig())
 
 
 def test_envs_implement_the_declared_protocols(wrapped):
-    for env in (PointMassReach(2), wrapped.env):
+    for env in (PointMassReach(2), wrapped.env, wrapped):
         assert isinstance(env, VecEnv) and isinstance(env, MirroredEnv)
-    assert isinstance(wrapped, MirroredEnv)
     assert not isinstance(object(), VecEnv) and not isinstance(object(), MirroredEnv)
 
 

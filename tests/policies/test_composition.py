@@ -10,10 +10,10 @@ import torch
 
 from gaitspan.config.grow import PRESETS, Grow, preset_help
 from gaitspan.config.rewards import AnchorConfig
+from gaitspan.envs.growth_env import ENV_REWARD_TERM, GrowthEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanPolicy, phase_schedule_weights
 from gaitspan.policies.gaitwave import CoefficientMemory, MemoryConfig
 from gaitspan.train.grow import grow_command
-from gaitspan.train.objective import GrowthObjective
 
 
 def forward_command(speeds: torch.Tensor) -> torch.Tensor:
@@ -151,41 +151,39 @@ def test_coefficients_and_the_running_residual_can_lengthen_the_hip_swing(g1):
 
 
 # -------------------------------------------------------------------------------------- SA pre-reset
-class _Agent:
-    def __init__(self, parts):
-        self.last_parts = parts
-        self.obs_normalizer = lambda obs: obs
-
-
-def test_sa_terms_read_the_pre_reset_state_and_the_actors_g_dyn(g1):
+def test_sa_terms_read_the_pre_reset_state_and_the_actors_g_dyn(g1, monkeypatch):
     env, seed, actor = g1
     cfg = AnchorConfig(seed_anchor=0.0, residual=0.0, temporal=0.0, coefficient=0.0, self_similarity=1.0)
-    hook = GrowthObjective(actor, cfg, env)
-    obs, _ = env.reset()
+    obs, priv = env.reset()
     with torch.no_grad():
         parts = actor.forward_parts(obs, obs)
-    hook.bind(_Agent(parts))
     n, d = env.num_envs, env.num_actions
     pre = {"dof_pos": torch.zeros(n, d), "dof_vel": torch.zeros(n, d),
            "projected_gravity": torch.tensor([[0.0, 0.0, -1.0]] * n), "gait_phase": torch.zeros(n, 2)}
-    info = {"step_state": pre}
+    reported = {"step_state": pre}
     done = torch.ones(n, dtype=torch.bool)
+    # The wrapped env's step reports this pre-reset state and no named terms (its reward, 0, enters as one term).
+    monkeypatch.setattr(env, "step", lambda actions, parts=None: (obs, priv, torch.zeros(n), done, dict(reported)))
+    # GrowthEnv gets an actor of its own (it tells it to read cached waves); the parts are the fixture actor's.
+    growth = GrowthEnv(env, GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor.cfg), cfg)
     actions = parts["a_wave"]
-    hook.on_step(obs, actions, obs, torch.zeros(n), done, info)  # the first step fills the prototypes
-    # The env has meanwhile reset to other states (env._kin differs): the hook must not look there.
+    growth.step(actions, parts)  # the first step fills the prototypes
+    # The env has meanwhile reset to other states (env._kin differs): the SA terms must not look there.
     env._kin = {k: v + 1.0 for k, v in env._kin.items()}
     moved = dict(pre, dof_pos=torch.full((n, d), 0.1))
-    reward, _ = hook.on_step(obs, actions, obs, torch.zeros(n), done, {"step_state": moved})
+    reported["step_state"] = moved
+    _, _, reward, _, info = growth.step(actions, parts)
     expected = -env.dt * (0.1**2 * d)  # ||f - prototype||^2 with the prototype at the first state
     assert torch.allclose(reward, torch.full((n,), expected), atol=1e-6)
+    assert set(info["reward_terms"]) == {ENV_REWARD_TERM, "sa_self_similarity"}
 
     # g_dyn: the actor's, from the command in its observation, not the env's (resampled) command.
-    hook = GrowthObjective(actor, dataclasses.replace(cfg, self_similarity=0.0, seed_anchor=1.0), env)
-    hook.bind(_Agent(parts))
+    growth = GrowthEnv(env, GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor.cfg),
+                       dataclasses.replace(cfg, self_similarity=0.0, seed_anchor=1.0))
     env.command[:] = 2.0
     a_seed = parts["a_seed"][0]
     actions = a_seed + 0.5
-    reward, _ = hook.on_step(obs, actions, obs, torch.zeros(n), done, {"step_state": moved})
+    _, _, reward, _, _ = growth.step(actions, parts)
     gap = ((actions - a_seed) * env.spec.action_scale).square().sum(-1)
     assert torch.allclose(reward, -env.dt * (1.0 - parts["g_dyn"]) * gap, atol=1e-5)
 

@@ -31,7 +31,8 @@ from gaitspan.policies.baselines import (
     multi_experts_payload,
 )
 from gaitspan.safe_io import load_plain
-from gaitspan.train.baselines import EnergyPenalty, budget_reached, budget_spent, mark_budget
+from gaitspan.envs.vec_env import REWARD_STATE_KEY
+from gaitspan.train.baselines import EnergyPenaltyEnv, budget_reached, budget_spent, mark_budget
 
 LOW, HIGH = torch.full((29,), -4.0), torch.full((29,), 4.0)
 
@@ -124,13 +125,16 @@ def test_multi_experts_switch_by_commanded_forward_speed(tmp_path):
 def test_energy_penalty_is_mechanical_energy_of_the_step():
     torque = torch.tensor([[1.0, -2.0], [3.0, 4.0]])
     dof_vel = torch.tensor([[2.0, 1.0], [1.0, 1.0]])
-    env = SimpleNamespace(sim=SimpleNamespace(actuator_force=torque), dt=0.02)
-    hook = EnergyPenalty(env, weight=0.5)
-    reward, scalars = hook.on_step(None, None, None, torch.ones(2), torch.tensor([False, True]),
-                                   {"step_state": {"dof_vel": dof_vel}})
+    done = torch.tensor([False, True])
+    terms = {"alive": torch.ones(2)}
+    step = lambda actions, parts=None: (None, None, torch.ones(2), done,  # noqa: E731
+                                        {"step_state": {"dof_vel": dof_vel}, "reward_terms": dict(terms)})
+    env = SimpleNamespace(sim=SimpleNamespace(actuator_force=torque), dt=0.02, step=step)
+    _, _, reward, _, info = EnergyPenaltyEnv(env, weight=0.5).step(torch.zeros(2, 2))
     # env 0: |1*2| + |-2*1| = 4 W over 0.02 s = 0.08 J, times 0.5; env 1 ended (its sim holds the reset state)
     assert torch.allclose(reward, torch.tensor([1.0 - 0.5 * 0.08, 1.0]))
-    assert torch.isclose(scalars["energy_power_w"], torch.tensor(2.0))
+    assert torch.isclose(info["metrics"]["energy_power_w"], torch.tensor(2.0))
+    assert torch.equal(info["reward_terms"]["alive"] + info["reward_terms"]["energy"], reward)  # they sum to it
 
 
 def test_budget_marks(tmp_path):
@@ -201,7 +205,7 @@ def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, 
     assert not torch.allclose(first_layer, TrainableMLP.from_frozen(g1_seed.actor).layers[0].weight)  # trained
     reference = torch.load(out / "amp" / "amp_reference.pt", weights_only=True)["pairs"]
     assert reference.shape[1] == 2 * (29 + 29 + 3 + 3 + 3) and len(reference) > 0
-    assert "disc" in torch.load(out / "amp" / "last.pt", weights_only=True)["hook"]
+    assert "disc" in torch.load(out / "amp" / "last.pt", weights_only=True)["env"][REWARD_STATE_KEY]
     assert "skipped" not in first
 
     policies = {m: (out / m / "policy.pt").stat().st_mtime_ns for m in trained + ["multi_experts"]}

@@ -134,7 +134,7 @@ def test_seconds_budget_and_timers(tmp_path):
     assert result.status == "seconds" and result.global_step > 0
     assert 0.9 < runner.timers["loop"] < 5.0
     shares = runner.timer_shares()
-    assert set(shares) == {"env", "act", "update", "hook", "other"}
+    assert set(shares) == {"env", "act", "update", "other"}
     assert 0.95 < sum(shares.values()) <= 1.0 + 1e-6 and shares["update"] > 0
 
 

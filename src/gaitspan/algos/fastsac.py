@@ -27,7 +27,7 @@ from gaitspan.algos.networks import (
 from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
 from gaitspan.algos.symmetry import SymmetryAugmenter
-from gaitspan.envs.vec_env import VecEnv
+from gaitspan.envs.vec_env import ActorParts, VecEnv
 
 
 @dataclass
@@ -139,7 +139,6 @@ class FastSAC:
             )
         ).to(self.device)
         self.composed = isinstance(self.actor, ComposedActor)
-        self.last_parts: dict[str, torch.Tensor] | None = None  # of the last act() call, composed actors only
         self.critic = DistributionalCritic(
             num_priv_obs, num_actions, cfg.critic_hidden_dims, cfg.num_atoms, cfg.v_min, cfg.v_max,
             cfg.num_critics, cfg.layer_norm,
@@ -189,10 +188,13 @@ class FastSAC:
             return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
-    def _sample(self, actor_input, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """Squashed-Gaussian action in raw units and its log-probability (B,)."""
+    def _sample(self, actor_input, deterministic: bool = False
+                ) -> tuple[torch.Tensor, torch.Tensor, ActorParts | None]:
+        """Squashed-Gaussian action in raw units, its log-probability (B,) and the composed actor's parts (None for
+        a plain actor)."""
+        parts = None
         if self.composed:  # deterministic base + stochastic residual of its own (state-dependent) range
-            parts = self._parts = self.actor.forward_parts(*actor_input)
+            parts = self.actor.forward_parts(*actor_input)
             mean, log_std = parts["mean"].float(), parts["log_std"].float()
         else:
             mean, log_std = (t.float() for t in self.actor(actor_input)[:2])
@@ -210,20 +212,23 @@ class FastSAC:
             actions = self.action_bias + scale * squashed
         gaussian_log_prob = -0.5 * noise.square() - log_std - 0.5 * math.log(2 * math.pi)
         log_prob = (gaussian_log_prob - _log_one_minus_tanh_sq(pre_tanh) - scale.log()).sum(-1)
-        return actions, log_prob
+        return actions, log_prob, parts
 
     @torch.no_grad()
+    def _act(self, obs: torch.Tensor, deterministic: bool) -> tuple[torch.Tensor, ActorParts | None]:
+        with self._autocast():
+            actions, _, parts = self._sample(self._actor_input(obs), deterministic)
+        return actions, parts
+
     def act(self, obs: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
         """Actions (N, A) in raw env units for raw observations (normalised here, stats not updated)."""
-        with self._autocast():
-            actions, _ = self._sample(self._actor_input(obs), deterministic)
-        if self.composed:  # the parts this action came from: the objective's SA terms read them (no 2nd pass)
-            self.last_parts = self._parts
-        return actions
+        return self._act(obs, deterministic)[0]
 
-    def explore(self, obs: torch.Tensor, priv: torch.Tensor | None = None) -> torch.Tensor:
-        """Stochastic actions for data collection (``priv`` unused: the learners share one signature)."""
-        return self.act(obs, deterministic=False)
+    def explore(self, obs: torch.Tensor, priv: torch.Tensor | None = None) -> tuple[torch.Tensor, ActorParts | None]:
+        """``(actions, parts)`` for data collection: stochastic actions and the composed actor's parts they came
+        from (None for a plain actor), which the runner hands to ``env.step``: one actor pass per env step serves
+        both the action and the growth env's SA terms. ``priv`` is unused: the learners share one signature."""
+        return self._act(obs, deterministic=False)
 
     @torch.no_grad()
     def observe(self, obs: torch.Tensor, priv_obs: torch.Tensor) -> None:
@@ -248,7 +253,7 @@ class FastSAC:
     def critic_target(self, rewards, terminals, next_obs, next_priv_obs, alpha):
         """Target distributions (num_critics, B, atoms), one per target critic, and log pi(a'|s') (B,).
         Observations are normalised; a' comes from the current actor."""
-        next_actions, next_log_prob = self._sample(next_obs)
+        next_actions, next_log_prob, _ = self._sample(next_obs)
         target_probs = torch.softmax(self.target_critic(next_priv_obs, next_actions).float(), dim=-1)
         discount = self.cfg.gamma * (1.0 - terminals)
         # Soft Bellman target atoms: r + gamma (1 - terminal) (z - alpha log pi(a'|s')).
@@ -265,7 +270,7 @@ class FastSAC:
         return loss, next_log_prob, q_mean
 
     def _actor_loss(self, obs, priv_obs, alpha):
-        actions, log_prob = self._sample(obs)
+        actions, log_prob, _ = self._sample(obs)
         q = self.critic.expected_q(self.critic(priv_obs, actions)).mean(0)  # mean of the critics
         loss = (alpha * log_prob - q).mean()
         if self.auxiliary_loss is not None:

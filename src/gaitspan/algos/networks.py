@@ -7,6 +7,8 @@ A `ComposedActor` (GaitSpan's) declares `forward_parts(obs_norm, obs_raw)` inste
 action plus a residual of bounded range, and it receives raw observations beside the normalised ones.
 An auxiliary actor loss (GaitSpan's coefficient anchor) is handed to the learner (``auxiliary_loss=``), which
 calls it with the actor's input (normalised, or normalised and raw) and adds it to the actor loss.
+Both learners' ``explore(obs, priv)`` return ``(actions, parts)``: the composed actor's parts of that very
+pass (None for a plain actor), which the runner hands to ``env.step(actions, parts)``.
 """
 
 from __future__ import annotations

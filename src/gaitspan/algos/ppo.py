@@ -7,8 +7,8 @@ normalisation), not rsl_rl itself (rsl-rl-lib 6.1.0 read): there a policy is an 
 `Distribution.update(mlp_output)` sees only the MLP's output, so a mean with a frozen, state-dependent base
 (the seed waves, blended by the coefficient memory) and a state-dependent bound (residual_scale) means
 re-implementing its model interface (~10 methods of an API that changed at every major version) around
-our actor; its PPO has no auxiliary-loss term (the coefficient anchor), its runner no per-step
-reward-shaping hook, wall-clock budgets or our checkpoints, and it adds tensordict/GitPython/onnxscript.
+our actor; its PPO has no auxiliary-loss term (the coefficient anchor), its runner does not hand the actor's
+parts to the env (the growth env's SA terms), has no wall-clock budgets or our checkpoints, and it adds tensordict/GitPython/onnxscript.
 
 The policy (rsl_rl style: an unsquashed Gaussian in action space; the env gets the sample clipped into the
 action box, the log-probability is of the unclipped sample):
@@ -37,7 +37,7 @@ from torch import nn
 
 from gaitspan.algos.networks import ComposedActor, GaussianActor, action_box, mlp
 from gaitspan.algos.normalizer import EmpiricalNormalizer
-from gaitspan.envs.vec_env import MirroredEnv, VecEnv
+from gaitspan.envs.vec_env import ActorParts, MirroredEnv, VecEnv
 
 
 @dataclass
@@ -178,9 +178,6 @@ class PPO:
         self.storage = RolloutStorage(num_envs, cfg.num_steps_per_env, num_obs, num_priv_obs, num_actions, self.device)
         self.num_gradient_steps = 0
         self._pending: dict[str, torch.Tensor] = {}
-        # The composed actor's parts of the last explore() call: the objective's SA terms read the parts the
-        # env step was acted with, so the actor runs once per env step (FastSAC keeps the same attribute).
-        self.last_parts: dict[str, torch.Tensor] | None = None
         if cfg.uses_symmetry and mirror is None:
             raise ValueError("PPO symmetry needs an env with mirror_obs / mirror_priv_obs / mirror_actions")
         self.mirror = mirror if cfg.uses_symmetry else None
@@ -236,15 +233,17 @@ class PPO:
         return self.clip_actions(mu if deterministic else mu + sigma * torch.randn_like(mu))
 
     @torch.no_grad()
-    def explore(self, obs: torch.Tensor, priv: torch.Tensor) -> torch.Tensor:
-        """Sample for data collection: remembers the transition's inputs; returns the clipped env action."""
+    def explore(self, obs: torch.Tensor, priv: torch.Tensor) -> tuple[torch.Tensor, ActorParts | None]:
+        """Sample for data collection: remembers the transition's inputs; returns ``(actions, parts)``, the clipped
+        env action and the composed actor's parts it came from (None for a plain actor), which the runner hands to
+        ``env.step``: one actor pass per env step serves both the action and the growth env's SA terms."""
         obs_norm, priv_norm = self.normalize(obs), self.normalize_priv(priv)
-        mu, sigma, self.last_parts = self._distribution_parts(obs_norm, obs)
+        mu, sigma, parts = self._distribution_parts(obs_norm, obs)
         actions = mu + sigma * torch.randn_like(mu)
         self._pending = dict(obs_norm=obs_norm, obs_raw=obs, priv_norm=priv_norm, priv_raw=priv, actions=actions,
                              mu=mu, sigma=sigma,
                              values=self.critic(priv_norm).squeeze(-1), log_probs=gaussian_log_prob(actions, mu, sigma))
-        return self.clip_actions(actions)
+        return self.clip_actions(actions), parts
 
     @torch.no_grad()
     def process_env_step(self, reward: torch.Tensor, done: torch.Tensor, time_outs: torch.Tensor,

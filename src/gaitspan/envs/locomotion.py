@@ -21,6 +21,7 @@ from gaitspan.envs.randomization import (
     sample_push,
     sample_reset_joints,
 )
+from gaitspan.envs.vec_env import ActorParts
 from gaitspan.rewards.state import RewardState, leg_lengths
 from gaitspan.rewards.manager import RewardManager
 from gaitspan.rewards.task import reward_terms, step_gates
@@ -250,9 +251,10 @@ class LocomotionEnv:
         return (lo + (hi - lo) * torch.rand(n, generator=self.gen)).to(self.device)
 
     # ---------------------------------------------------------------- step
-    def step(self, actions: torch.Tensor):
+    def step(self, actions: torch.Tensor, parts: ActorParts | None = None):
         """Apply ``actions`` (N, A) raw policy outputs for one control step (cfg.control_dt, 20 ms) and return
-        ``(obs, priv, reward, done, info)``.
+        ``(obs, priv, reward, done, info)``. ``parts`` (the actor's outputs the actions came from) is not read
+        here: the reward of this env depends on the physics only (the growth env, `envs.growth_env`, reads them).
 
         The actions are clipped to +-100, delayed one step where the randomisation says so, and become PD targets
         default_pose + dof_bias + action_scale * a; the physics runs ``cfg.substeps`` steps. The reward (N,) is the

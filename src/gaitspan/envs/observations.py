@@ -170,7 +170,7 @@ class ObsBlocks:
 
     seed: the seed's `ObsLayout` terms. wave_phase: GaitWave's phase features (`gait.wave_phase_features`,
     4 per scale; empty without wave scales). wave_cache: the frozen seed's action waves, appended in training
-    by `train.grow.SeedWaveEnv` (empty on the bare env). privileged: the critic-only state.
+    by `envs.growth_env.GrowthEnv` (empty on the bare env). privileged: the critic-only state.
     """
 
     actor: slice

@@ -9,7 +9,7 @@
 
 The actor observation is the seed's observation (its `ObsLayout`, first `layout.dim` columns) followed by the
 env's "wave_phase" block (`gaitwave.wave_phase_features`, 4 per scale); `obs_blocks` names where each block
-sits (in training a wave_cache block of the seed's waves follows, `train.grow.SeedWaveEnv`). The seed reads
+sits (in training a wave_cache block of the seed's waves follows, `envs.growth_env.GrowthEnv`). The seed reads
 the *raw* observation with its phase features replaced per scale and its command clamped into its trained box
 (R_seed); the memory and the residual read the *normalised* observation and the true command.
 
@@ -133,6 +133,7 @@ class GaitSpanActorConfig:
 class GaitSpanActor(nn.Module):
     """forward(obs_norm, obs_raw) -> (mean, log_std, base_action): FastSAC's composed-actor contract."""
 
+    reads_wave_cache = False  # whether the observations carry the seed's waves (expect_wave_cache)
 
     def __init__(
         self, seed: SeedPolicy, layout: ObsLayout | None, obs_dim: int, action_dim: int,
@@ -217,23 +218,32 @@ class GaitSpanActor(nn.Module):
             return self.seed(obs.reshape(-1, self.layout.dim)).reshape(*obs.shape[:-1], self.action_dim)
 
     # ------------------------------------------------------------------------------------------- outputs
+    def expect_wave_cache(self, enabled: bool = True) -> None:
+        """Whether `forward_parts`' observations carry the seed's waves in the ``obs_blocks.wave_cache`` block after
+        the actor observation (training: `envs.growth_env.GrowthEnv` appends them once per env step, so updates
+        on replayed batches never run the seed again) or not (the default: deployment and evaluation, where the
+        seed runs inside `forward_parts`)."""
+        self.reads_wave_cache = enabled
+
     def forward_parts(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> dict[str, torch.Tensor]:
-        """a_seed (K, N, A), alpha (N, K), a_wave (N, A), mean and log_std (N, A) of the residual head."""
+        """a_seed (K, N, A), alpha (N, K), a_wave (N, A), mean and log_std (N, A) of the residual head.
+
+        The observations are the actor's (width obs_dim), followed by the wave_cache block when the actor was told
+        it gets one (`expect_wave_cache`); another width is an ObservationSizeError."""
         blocks = self.obs_blocks
-        cached_width = blocks.num_obs
-        if obs_raw.shape[-1] == cached_width and obs_norm.shape[-1] == cached_width:
-            # Training: the waves were computed once per env step and ride along in the observation (see
-            # train.grow.SeedWaveEnv), so updates on replayed batches never run the seed again.
+        width = blocks.num_obs if self.reads_wave_cache else self.obs_dim
+        if obs_raw.shape[-1] != width or obs_norm.shape[-1] != width:
+            cache = "with" if self.reads_wave_cache else "without"
+            raise ObservationSizeError(
+                f"GaitSpan actor expects observations of width {width} ({cache} cached seed waves), got "
+                f"{obs_norm.shape[-1]} (normalised) and {obs_raw.shape[-1]} (raw)"
+            )
+        if self.reads_wave_cache:
             n = obs_raw.shape[:-1]
             a_seed = obs_raw[..., blocks.wave_cache].reshape(*n, self.num_waves, self.action_dim).movedim(-2, 0)
             obs_raw, obs_norm = obs_raw[..., blocks.actor], obs_norm[..., blocks.actor]
-        elif obs_raw.shape[-1] == self.obs_dim and obs_norm.shape[-1] == self.obs_dim:
-            a_seed = self.seed_waves(obs_raw)
         else:
-            raise ObservationSizeError(
-                f"GaitSpan actor expects observations of width {self.obs_dim} (or {cached_width} with cached "
-                f"seed waves), got {obs_norm.shape[-1]} (normalised) and {obs_raw.shape[-1]} (raw)"
-            )
+            a_seed = self.seed_waves(obs_raw)
         command = self.command(obs_raw)
         if self.cfg.variant == "hardcoded_phase_scaling":
             speed = torch.linalg.vector_norm(command[..., :2], dim=-1)

@@ -7,7 +7,7 @@ optional gate: ``"dyn"`` (g_dyn, the running regime), ``"seed"`` (g_seed = 1 - g
 * the task table and H-SLIP (``rewards.task.reward_terms``; state: :class:`~gaitspan.rewards.state.RewardState`),
   summed by the env;
 * the self-anchored terms (``rewards.anchor.sa_reward_terms``; state: :class:`~gaitspan.rewards.anchor.AnchorInputs`),
-  which need the actor's parts of the step, summed by the training objective (``train.objective``).
+  which need the actor's parts of the step, summed by the growth env (``envs.growth_env``), which joins both.
 
 A :class:`RewardManager` holds one table: it skips zero weights and the names switched off, applies
 weight x dt x gate, returns the total and the named contributions, and keeps their per-episode sums for the

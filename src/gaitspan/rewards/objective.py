@@ -6,8 +6,8 @@ Every part of the objective is a reward term summed by a `rewards.manager.Reward
 * SA: ``anchor.sa_reward_terms``, summed here (they need the actor's parts of the step).
 
 `SelfAnchorTerms` owns the SA terms' state, each an object with ``reset(env_ids)``: the self-similarity's phase
-prototypes and the temporal term's last actions. The training objective (`train.objective.GrowthObjective`)
-adds both groups with `rewards.manager.assemble_objective`.
+prototypes and the temporal term's last actions. The growth env (`envs.growth_env.GrowthEnv`) runs them once per
+env step on the actor parts the learner acted with and adds both groups with `rewards.manager.assemble_objective`.
 """
 
 from __future__ import annotations

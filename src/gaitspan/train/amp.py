@@ -13,7 +13,9 @@ Discriminator D on (f(s), f(s')) pairs, f = (joint pos - default, joint vel, bas
 projected gravity), normalised with the reference statistics. Least-squares GAN loss
 E_ref[(D - 1)^2] + E_pi[(D + 1)^2] + w_gp / 2 E_ref[||grad D||^2]; style reward max(0, 1 - (D - 1)^2 / 4),
 added to the task reward as style_weight * dt * r_style when the transition is collected (it then stays in the
-replay buffer as it was: an off-policy simplification). Task reward: the walking task table over the growth
+replay buffer as it was: an off-policy simplification). `AMPStyleEnv` wraps the env: each step it scores the
+step's state pair, stores it and takes one discriminator step, under both learners (as a runner callback the
+discriminator would step once per PPO rollout, 24 env steps, instead: another baseline). Task reward: the walking task table over the growth
 command range (no H-SLIP, GaitSpan's own term).
 """
 
@@ -32,10 +34,11 @@ from gaitspan.config.env import CommandConfig
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import TaskRewardConfig
 from gaitspan.envs.locomotion import LocomotionEnv
+from gaitspan.envs.vec_env import REWARD_STATE_KEY, ActorParts
+from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
 from gaitspan.train.grow import grow_env_config, load_seed
-from gaitspan.train.hooks import TrainingHook
 
 log = logging.getLogger(__name__)
 
@@ -100,11 +103,16 @@ def reference_pairs(cfg: Grow, amp: AMPConfig) -> torch.Tensor:
     return pairs
 
 
-class AMPHook(TrainingHook):
-    """Runner hook: adds the style reward of each collected transition and trains the discriminator."""
+class AMPStyleEnv(EnvWrapper):
+    """The env with AMP's style reward added to its task reward (``info["reward_terms"]["amp_style"]``), and the
+    discriminator that scores it, trained online: one step per env step on the stored policy pairs.
+
+    State (state_dict's ``reward_state``): the discriminator and its optimiser. The policy-pair buffer is not saved
+    (it refills), as before."""
 
     def __init__(self, env: LocomotionEnv, reference: torch.Tensor, cfg: AMPConfig):
-        self.env, self.cfg = env, cfg
+        super().__init__(env)
+        self.cfg = cfg
         self.reference = reference.to(env.device).float()
         self.mean, self.std = self.reference.mean(0), self.reference.std(0) + 1e-2
         self.disc = mlp(self.reference.shape[1], cfg.disc_hidden_dims, 1, layer_norm=False, activation=nn.ReLU)
@@ -112,7 +120,7 @@ class AMPHook(TrainingHook):
         self.optimizer = torch.optim.Adam(self.disc.parameters(), lr=cfg.disc_lr)
         self.buffer = torch.zeros(cfg.policy_buffer, self.reference.shape[1], device=env.device)
         self.filled = self.position = 0
-        self.last: torch.Tensor | None = None  # f(s) of the step before; unknown right after learn()'s reset
+        self.last: torch.Tensor | None = None  # f(s) of the step before; unknown right after a reset
 
     def discriminate(self, pairs: torch.Tensor) -> torch.Tensor:
         return self.disc((pairs - self.mean) / self.std).squeeze(-1)
@@ -144,11 +152,20 @@ class AMPHook(TrainingHook):
         return {"amp_disc_loss": loss.detach(), "amp_d_reference": d_ref.detach().mean(),
                 "amp_d_policy": d_pol.detach().mean()}
 
-    def on_step(self, obs, actions, next_obs, reward, done, info):
+    def reset(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The wrapped env's reset; the first step after it has no state pair (the pair would span the reset)."""
+        self.last = None
+        return self.env.reset()
+
+    def step(self, actions: torch.Tensor, parts: ActorParts | None = None):
+        """The wrapped env's step plus style_weight x dt x r_style of the step's state pair (0 for envs that are
+        done and on the first step after a reset); then one discriminator step. ``info["metrics"]``: the mean
+        style reward and the discriminator's losses."""
+        obs, priv, reward, done, info = self.env.step(actions, parts)
         current = amp_features(self.env)  # after an auto-reset: the new episode's first state
         previous, self.last = self.last, current
         if previous is None:
-            return reward, {}
+            return obs, priv, reward, done, info
         valid = ~done  # an ended env's current state belongs to its next episode
         pairs = torch.cat([previous, current], dim=1)[valid]
         style = torch.zeros_like(reward)
@@ -157,14 +174,22 @@ class AMPHook(TrainingHook):
             self._store(pairs)
         metrics = self.update() if self.filled else {}
         metrics["amp_style_reward"] = style.mean()
-        return reward + self.cfg.style_weight * self.env.dt * style, metrics
+        contribution = self.cfg.style_weight * self.dt * style
+        if "reward_terms" in info:
+            info["reward_terms"] = {**info["reward_terms"], "amp_style": contribution}
+        info["metrics"] = {**info.get("metrics", {}), **metrics}
+        return obs, priv, reward + contribution, done, info
 
     def state_dict(self) -> dict:
-        return {"disc": self.disc.state_dict(), "optimizer": self.optimizer.state_dict()}
+        """The wrapped env's state and the discriminator's (``reward_state``: its weights and optimiser)."""
+        disc = {"disc": self.disc.state_dict(), "optimizer": self.optimizer.state_dict()}
+        return {**self.env.state_dict(), REWARD_STATE_KEY: disc}
 
     def load_state_dict(self, state: dict) -> None:
-        self.disc.load_state_dict(state["disc"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        """Restore `state_dict`'s output; KeyError if it holds no discriminator."""
+        self.env.load_state_dict(state)
+        self.disc.load_state_dict(state[REWARD_STATE_KEY]["disc"])
+        self.optimizer.load_state_dict(state[REWARD_STATE_KEY]["optimizer"])
 
 
 def train_amp(cfg: Grow, amp: AMPConfig) -> int:
@@ -176,5 +201,4 @@ def train_amp(cfg: Grow, amp: AMPConfig) -> int:
     reference = reference_pairs(cfg, amp)
     env_cfg = grow_env_config(cfg, ())  # the task part: the general table with the growth options, no H-SLIP
     env_cfg = dataclasses.replace(env_cfg, rewards=dataclasses.replace(env_cfg.rewards, hslip=None))
-    env = LocomotionEnv(env_cfg)
-    return train_actor(env, cfg, "amp", hook=AMPHook(env, reference, amp))
+    return train_actor(AMPStyleEnv(LocomotionEnv(env_cfg), reference, amp), cfg, "amp")

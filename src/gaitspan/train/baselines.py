@@ -11,7 +11,7 @@ Objectives:
   seed (or to GaitSpan's residual and memory), which scratch has none of; finetune gets the same objective as
   scratch, so the two differ only in where they start (the paper's "direct fine-tuning").
 * multi_experts (after Fu et al. 2021): per band, the walking task table (no H-SLIP) with forward commands in
-  the band, minus `energy_weight` * sum_j |tau_j qdot_j| * dt per step. Each expert starts from scratch, as in
+  the band, minus `energy_weight` * sum_j |tau_j qdot_j| * dt per step (`EnergyPenaltyEnv`). Each expert starts from scratch, as in
   Fu et al., and gets 1/len(bands) of the budget.
 """
 
@@ -29,6 +29,8 @@ from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import GateConfig
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
+from gaitspan.envs.vec_env import ActorParts
+from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.policies.baselines import (
     FinetuneActor,
     ResidualBound,
@@ -46,7 +48,6 @@ from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
 from gaitspan.train.grow import grow_env_config, learner, load_seed
 from gaitspan.train.runner_base import RunConfig, write_run_config
-from gaitspan.train.hooks import TrainingHook
 
 log = logging.getLogger(__name__)
 
@@ -58,16 +59,16 @@ def growth_env(cfg: Grow) -> LocomotionEnv:
     return LocomotionEnv(grow_env_config(cfg, ()))
 
 
-def train_actor(env: LocomotionEnv, cfg: Grow, method: str, actor=None, hook=None, arch: str = "gaussian",
+def train_actor(env: LocomotionEnv | EnvWrapper, cfg: Grow, method: str, actor=None, arch: str = "gaussian",
                 arch_config: dict | None = None) -> int:
-    """Train ``actor`` (None: FastSAC's plain Gaussian actor) and write cfg.out/policy.pt; 1 if the NaN guard
-    stopped the run."""
+    """Train ``actor`` (None: the learner's plain Gaussian actor) on ``env``'s reward and write cfg.out/policy.pt; 1
+    if the NaN guard stopped the run."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     agent_cfg, runner_cls = learner(cfg)
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes)
-    runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook)
+    runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor)
     write_run_config(cfg.out, method=method, grow=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
                      learner=dataclasses.asdict(agent_cfg), arch=arch)
     result = runner.learn()
@@ -145,20 +146,28 @@ def train_finetune(cfg: Grow) -> int:
                        arch_config=finetune_config(actor, float(actor.log_std.detach()[0])))
 
 
-class EnergyPenalty(TrainingHook):
-    """Runner hook: reward -= weight * sum_j |tau_j qdot_j| * dt (mechanical energy of the step, J)."""
+class EnergyPenaltyEnv(EnvWrapper):
+    """The env with reward -= weight * sum_j |tau_j qdot_j| * dt (mechanical energy of the step, J): multi-experts'
+    objective. The penalty joins ``info["reward_terms"]`` as ``energy`` (so the named terms still sum to the
+    reward); ``info["metrics"]["energy_power_w"]`` is the step's mean power. No state of its own."""
 
     def __init__(self, env: LocomotionEnv, weight: float):
-        self.env, self.weight = env, weight
+        super().__init__(env)
+        self.weight = weight
 
     @torch.no_grad()
-    def on_step(self, obs, actions, next_obs, reward, done, info):
-        """The reward minus weight x dt x the step's mechanical power (W; 0 for envs that are done), and that power's
-        mean."""
+    def step(self, actions: torch.Tensor, parts: ActorParts | None = None):
+        """The wrapped env's step, its reward minus weight x dt x the step's mechanical power (W; 0 for envs that
+        are done)."""
+        obs, priv, reward, done, info = self.env.step(actions, parts)
         torque = self.env.sim.actuator_force.float()  # one substep behind the step's end, as the eval's power
         power = (torque * info["step_state"]["dof_vel"]).abs().sum(-1)
         power = torch.where(done, torch.zeros_like(power), power)  # an ended env's sim already holds its reset
-        return reward - self.weight * self.env.dt * power, {"energy_power_w": power.mean()}
+        penalty = -self.weight * self.dt * power
+        if "reward_terms" in info:
+            info["reward_terms"] = {**info["reward_terms"], "energy": penalty}
+        info["metrics"] = {**info.get("metrics", {}), "energy_power_w": power.mean()}
+        return obs, priv, reward + penalty, done, info
 
 
 def band_env_config(cfg: Grow, band: tuple[float, float]) -> EnvConfig:
@@ -181,8 +190,8 @@ def train_multi_experts(cfg: Grow, bands: tuple[tuple[float, float], ...], energ
         expert = dataclasses.replace(cfg, out=cfg.out / f"expert_{k}", steps=steps, seconds=seconds)
         if not budget_spent(expert.out, steps, seconds):
             log.info(f"[multi_experts] expert {k}: forward speed {band[0]:g}-{band[1]:g} m/s")
-            env = LocomotionEnv(band_env_config(expert, band))
-            code = train_actor(env, expert, f"multi_experts/expert_{k}", hook=EnergyPenalty(env, energy_weight))
+            env = EnergyPenaltyEnv(LocomotionEnv(band_env_config(expert, band)), energy_weight)
+            code = train_actor(env, expert, f"multi_experts/expert_{k}")
             if code:
                 return code
             if not budget_reached(load_plain(expert.out / "policy.pt")["train"], steps, seconds):

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gaitspan.envs.vec_env import REWARD_STATE_KEY
 from gaitspan.errors import GaitSpanError
 from gaitspan.safe_io import UnreadableFileError, load_plain
 from gaitspan.safe_io import save_plain as save_checkpoint  # the atomic plain-data writer, under its training name
@@ -112,13 +113,31 @@ def plain_config(cfg) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg), default=str))
 
 
+LEGACY_HOOK_KEY = "hook"  # where checkpoints written before issue #23 kept the reward state (a runner hook's)
+
+
+def checkpoint_env_state(state: dict) -> dict | None:
+    """The env state_dict a checkpoint resumes (None if it saved none).
+
+    Before issue #23 a runner hook owned the per-step reward state (a growth run's SA prototypes and last actions,
+    AMP's discriminator) and the checkpoint kept it under "hook" beside "env"; that state is the env wrapper's now,
+    under `REWARD_STATE_KEY`, so an old checkpoint's non-empty "hook" entry is handed over there (the no-op hook
+    of every other run saved {}). The run then resumes as the same run."""
+    env_state = state.get("env")
+    legacy = state.get(LEGACY_HOOK_KEY)
+    if legacy:
+        env_state = {**(env_state or {}), REWARD_STATE_KEY: legacy}
+    return env_state
+
+
 class RunCheckpoints:
     """Save and resume, shared by both runners.
 
     `<log_dir>/last.pt` holds ``algo``, the agent, the global step, the training wall-clock (the curriculum's
-    clock), RNG states, the env's and the hook's state_dicts and both configs, plus what a runner adds in
-    `_extra_checkpoint_state(path)` and reads back in `_load_extra_checkpoint_state(state)`. A checkpoint
-    without ``algo`` is FastSAC's (written before the key existed). Expects ``agent``, ``env``, ``hook``,
+    clock), RNG states, the env's state_dict (a reward wrapper's reward state included, `checkpoint_env_state`)
+    and both configs, plus what a runner adds in `_extra_checkpoint_state(path)` and reads back in
+    `_load_extra_checkpoint_state(state)`. A checkpoint without ``algo`` is FastSAC's (written before the key
+    existed). Expects ``agent``, ``env``,
     ``agent_cfg``, ``run_cfg``, ``log_dir``, ``device``, ``global_step``, ``wall_seconds``, ``run_seconds()``
     and the class attributes ``algo`` and ``log_prefix``.
     """
@@ -138,7 +157,6 @@ class RunCheckpoints:
             "format": 1, "algo": self.algo, "agent": self.agent.state_dict(), "global_step": self.global_step,
             "wall_seconds": self.run_seconds(), "rng": rng_state(),
             "agent_cfg": plain_config(self.agent_cfg), "run_cfg": plain_config(self.run_cfg),
-            "hook": self.hook.state_dict(),
         }
         if hasattr(self.env, "state_dict"):  # optional: toy envs and wrappers may keep no state
             state["env"] = self.env.state_dict()
@@ -174,10 +192,9 @@ class RunCheckpoints:
             self.agent.load_state_dict(state["agent"])
             self.global_step = int(state["global_step"])
             self.wall_seconds = float(state.get("wall_seconds", 0.0))
-            if "env" in state and hasattr(self.env, "load_state_dict"):
-                self.env.load_state_dict(state["env"])
-            if "hook" in state:
-                self.hook.load_state_dict(state["hook"])
+            env_state = checkpoint_env_state(state)
+            if env_state is not None and hasattr(self.env, "load_state_dict"):
+                self.env.load_state_dict(env_state)
             set_rng_state(state["rng"])
             self._load_extra_checkpoint_state(state)
         except KeyError as err:

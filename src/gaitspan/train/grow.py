@@ -1,8 +1,9 @@
 """`gaitspan grow`: expand a frozen walking seed into jogging and running (GaitWave + H-SLIP + self-anchoring).
 
-`run_grow(cfg)` builds the env, the composed actor around the seed, the objective's policy-dependent parts
-(`train.objective`) and the learner (FastSAC or PPO), trains, and writes the deployable policy. The config is
-`gaitspan.config.grow.Grow` (light, for the CLI).
+`run_grow(cfg)` builds the growth env (`envs.growth_env.GrowthEnv`: the locomotion env, the seed's waves and the
+whole reward), the composed actor around the seed, the coefficient anchor (`train.objective`) and the learner
+(FastSAC or PPO), trains, and writes the deployable policy. The config is `gaitspan.config.grow.Grow` (light, for
+the CLI).
 """
 
 from __future__ import annotations
@@ -18,19 +19,20 @@ from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.grow import Grow
 from gaitspan.config.rewards import GateConfig, HSlipConfig, TaskRewardConfig
 from gaitspan.errors import GaitSpanError
+from gaitspan.envs.growth_env import GrowthEnv
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
 from gaitspan.policies.gaitwave import MemoryConfig
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
-from gaitspan.train.objective import GrowthObjective
+from gaitspan.train.objective import CoefficientAnchorLoss, CoefficientLog
 from gaitspan.train.offpolicy_runner import OffPolicyRunner
 from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.train.snapshots import write_snapshot
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "SeedWaveEnv", "save_policy", "load_seed"]
+__all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "save_policy", "load_seed"]
 
 
 def actor_config(cfg: Grow, residual_hidden_dims: tuple[int, ...]) -> GaitSpanActorConfig:
@@ -110,18 +112,18 @@ def run_grow(cfg: Grow) -> int:
         torch.set_num_threads(cfg.torch_threads)
     agent_cfg, runner_cls = learner(cfg)
     actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
-    env = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
-    seed_path = seed_file(cfg.seed_policy, env)
-    seed = load_seed(seed_path, env)
-    actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
-    env = SeedWaveEnv(env, actor)
-    hook = GrowthObjective(actor, cfg.anchor, env.env)  # the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
+    loco = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
+    seed_path = seed_file(cfg.seed_policy, loco)
+    seed = load_seed(seed_path, loco)
+    actor = GaitSpanActor(seed, loco.layout, loco.num_obs, loco.num_actions, actor_cfg)
+    env = GrowthEnv(loco, actor, cfg.anchor)  # seed waves + the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes, progress_bar=cfg.progress)
     snapshots = Snapshots(cfg, actor, seed_path)
     # The coefficient anchor is an actor loss: it acts on the memory's parameters, not through the reward.
-    runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, hook=hook,
-                        auxiliary_loss=hook.coefficient_anchor, callbacks=[snapshots])
+    anchor = CoefficientAnchorLoss(actor, cfg.anchor)
+    runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, auxiliary_loss=anchor, callbacks=[snapshots],
+                        loggers=[CoefficientLog(actor, anchor, loco.cfg.commands.lin_vel_x[1])])
     write_run_config(cfg.out, grow=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
                      learner=dataclasses.asdict(runner.agent_cfg), actor=actor_cfg.to_dict())
     result = runner.learn()
@@ -171,58 +173,6 @@ def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy:
     seed = SeedPolicy.from_onnx(path, layout=env.layout) if path.suffix == ".onnx" else SeedPolicy.from_checkpoint(path)
     seed.check_robot(env.spec.joint_names, env.spec.name)
     return seed
-
-
-class SeedWaveEnv:
-    """The env with the seed's action waves appended to the actor observation (K * A columns, the
-    ``obs_blocks.wave_cache`` block).
-
-    The frozen seed is queried once per env step (K * N rows) instead of inside every update on replayed
-    batches (K * batch rows, three times per update): the replay buffer stores the waves with the
-    observations. Everything else is the wrapped env's.
-    """
-
-    def __init__(self, env: LocomotionEnv, actor: GaitSpanActor):
-        self.env, self.actor = env, actor
-        self.obs_blocks = env.obs_blocks.with_wave_cache(actor.num_waves * env.num_actions)
-        self.num_obs = self.obs_blocks.num_obs
-
-    def __getattr__(self, name):
-        return getattr(self.env, name)
-
-    @torch.no_grad()
-    def _with_waves(self, obs: torch.Tensor) -> torch.Tensor:
-        waves = self.actor.seed_waves(obs)  # (K, N, A)
-        return torch.cat([obs, waves.movedim(0, 1).reshape(obs.shape[0], -1)], dim=1)
-
-    def reset(self):
-        """The wrapped env's reset, the seed waves appended to the actor observation."""
-        obs, priv = self.env.reset()
-        return self._with_waves(obs), priv
-
-    def step(self, actions):
-        """The wrapped env's step, the seed waves appended to the actor observation (and to observations_next)."""
-        obs, priv, reward, done, info = self.env.step(actions)
-        if "observations_next" in info:
-            final_obs, final_priv = info["observations_next"]
-            info["observations_next"] = (self._with_waves(final_obs), final_priv)
-        return self._with_waves(obs), priv, reward, done, info
-
-    def mirror_obs(self, obs: torch.Tensor) -> torch.Tensor:
-        # The mirrored state's waves are taken as the mirrored waves: exact for a left/right-symmetric seed.
-        """Mirror image of the wave-extended observation: the env's mirror plus the mirrored waves."""
-        n, a, blocks = obs.shape[0], self.env.num_actions, self.obs_blocks
-        waves = obs[:, blocks.wave_cache].reshape(n, -1, a)
-        mirrored = self.env.mirror_actions(waves.reshape(-1, a)).reshape(n, -1)
-        return torch.cat([self.env.mirror_obs(obs[:, blocks.actor]), mirrored], dim=1)
-
-    def mirror_priv_obs(self, priv: torch.Tensor) -> torch.Tensor:
-        """The wrapped env's mirror of privileged observations."""
-        return self.env.mirror_priv_obs(priv)
-
-    def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor:
-        """The wrapped env's mirror of actions."""
-        return self.env.mirror_actions(actions)
 
 
 def policy_payload(runner, actor: GaitSpanActor, seed_file: Path) -> dict:

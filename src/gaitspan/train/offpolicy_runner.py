@@ -2,7 +2,7 @@
 
 Checkpoints (`<log_dir>/last.pt`, atomic, plain data read with weights_only=True) hold the agent (actor,
 critics, target critics, optimisers, normalisers, log alpha), the global step, the training wall-clock (the
-curriculum's clock), RNG states, the env's and the hook's state_dicts and both configs. The replay buffer is
+curriculum's clock), RNG states, the env's state_dict (the growth env's holds the SA terms' state) and both configs. The replay buffer is
 saved with it in its own atomic file `<log_dir>/replay.pt` (large: 64 envs x 1024 steps of ~200-wide obs is
 ~100 MB), written first, then last.pt, which records the buffer's token: a resumed run continues with the
 same buffer, unless the two files do not match (a crash between the two writes, a deleted replay.pt, another
@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import time
 import uuid
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import torch
@@ -53,13 +54,15 @@ class OffPolicyRunner(RunnerBase):
     """`OffPolicyRunner(env, agent_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`."""
 
     def __init__(
-        self, env: VecEnv, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
-        auxiliary_loss=None, callbacks: list | None = None,
+        self, env: VecEnv, agent_cfg: FastSACConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None,
+        auxiliary_loss=None, callbacks: list[Callable[[OffPolicyRunner], None]] | None = None,
+        loggers: list[Callable[[], Mapping[str, float]]] | None = None,
     ) -> None:
         """The runner contract both runners share (`train.runner_base.RunnerBase`): ``actor`` (optional) replaces
-        the learner's default actor; ``hook`` (a `train.hooks.TrainingHook`) may reshape each step's reward from
-        policy outputs (GaitSpan's self-anchored terms) and log extras; ``auxiliary_loss`` goes to the learner's
-        actor loss; ``callbacks``: ``f(runner)`` after every iteration (here: every env step and its updates)."""
+        the learner's default actor; each step ``actions, parts = agent.explore(obs)`` and ``env.step(actions,
+        parts)`` (the growth env's SA terms read the parts the learner acted with); ``auxiliary_loss`` goes to the
+        learner's actor loss; ``callbacks``: ``f(runner)`` after every iteration (here: every env step and its
+        updates); ``loggers``: ``f() -> {tag: value}`` extra scalars at every log point."""
         self._init_run(env, agent_cfg, run_cfg, log_dir)
         # Data parallel under torchrun: each rank its own envs and replay shard; rank 0 logs and checkpoints.
         self.distributed = ddp.is_distributed()
@@ -74,7 +77,7 @@ class OffPolicyRunner(RunnerBase):
             )
         self.replay = self.agent.make_replay_buffer(env.num_envs)
         self.num_updates = 0  # critic gradient steps in this process
-        self._start_run(hook, callbacks)
+        self._start_run(callbacks, loggers)
 
     # ---------------------------------------------------------------- checkpoints (see RunCheckpoints)
     @property
@@ -143,8 +146,8 @@ class OffPolicyRunner(RunnerBase):
     def learn(self) -> RunResult:
         """Train until a budget of ``run_cfg`` (steps or seconds, counted over resumes) is spent; returns the RunResult.
 
-        Per iteration: one env step of every env (stochastic actions from ``agent.explore``), the hook's reward,
-        the transition into the replay buffer (time-outs are not terminals), the normaliser update and, once
+        Per iteration: one env step of every env (stochastic actions and the actor's parts from ``agent.explore``,
+        ``env.step(actions, parts)``), the transition into the replay buffer (time-outs are not terminals), the normaliser update and, once
         ``learning_starts`` steps are in, ``agent.train_step`` (``num_updates_per_step`` updates); then the callbacks.
         Logs to TensorBoard, checkpoints every ``checkpoint_every_minutes`` and at the end. Stops early on a
         non-finite value (status "nan", nan_guard.pt written) or Ctrl-C (status "interrupted", last.pt written)."""
@@ -154,8 +157,8 @@ class OffPolicyRunner(RunnerBase):
                 loop_start = time.perf_counter()
                 self._report_progress(loop_start - run.start)
                 with self._timed("act"):
-                    actions = agent.explore(obs)
-                next_obs, next_priv, reward, done, info = self._step_env(run, obs, actions)
+                    actions, parts = agent.explore(obs)
+                next_obs, next_priv, reward, done, info = self._step_env(run, actions, parts)
                 with self._timed("other"):
                     done, time_outs = done_flags(done, info)
                     final_obs, final_priv = self._terminal_observations(info, next_obs, next_priv, done)

@@ -1,7 +1,7 @@
 """On-policy training loop for PPO: collect `num_steps_per_env` steps from every env, then update.
 
 Same contract as `train.offpolicy_runner.OffPolicyRunner` (budgets in steps and/or seconds counted over resumes, curriculum
-progress, hook, TensorBoard keys, timers, NaN guard, atomic `<log_dir>/last.pt`, resume). Checkpoints are
+progress, the actor parts handed to env.step, TensorBoard keys, timers, NaN guard, atomic `<log_dir>/last.pt`, resume). Checkpoints are
 taken between iterations, where the rollout storage is empty, so nothing but the env's physics state is
 lost on a resume; like OffPolicyRunner, every learn() call starts with env.reset(). Budgets are checked between
 iterations: a step budget may be overshot by up to num_steps_per_env - 1 steps. Single process only.
@@ -10,7 +10,7 @@ iterations: a step budget may be overshot by up to num_steps_per_env - 1 steps. 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import torch
@@ -23,19 +23,22 @@ from gaitspan.train.runner_base import RunConfig, RunnerBase, RunResult, done_fl
 
 
 class OnPolicyRunner(RunnerBase):
-    """`OnPolicyRunner(env, ppo_cfg, run_cfg, log_dir, actor=None, hook=None).learn() -> RunResult`.
+    """`OnPolicyRunner(env, ppo_cfg, run_cfg, log_dir, actor=None).learn() -> RunResult`.
 
-    ``hook``: as OffPolicyRunner's (a `train.hooks.TrainingHook`); its ``on_step`` gets the actions the env executed (the
-    sample clipped into the action box). Checkpoints: `train.checkpoint.RunCheckpoints` plus the iteration.
-    ``auxiliary_loss``: added to PPO's loss; ``callbacks``: ``f(runner)`` after every iteration (a rollout and its
-    update), e.g. policy snapshots. The same contract as OffPolicyRunner's (`train.runner_base.RunnerBase`).
+    Each step: ``actions, parts = agent.explore(obs, priv)`` (the sample clipped into the action box and the
+    composed actor's parts), then ``env.step(actions, parts)``; the env's reward is what PPO learns from.
+    Checkpoints: `train.checkpoint.RunCheckpoints` plus the iteration. ``auxiliary_loss``: added to PPO's loss;
+    ``callbacks``: ``f(runner)`` after every iteration (a rollout and its update), e.g. policy snapshots;
+    ``loggers``: ``f() -> {tag: value}`` extra scalars at every log point. The same contract as OffPolicyRunner's
+    (`train.runner_base.RunnerBase`).
     """
 
     algo, log_prefix = "ppo", "[ppo-runner]"
 
     def __init__(
-        self, env: VecEnv, ppo_cfg: PPOConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None, hook=None,
+        self, env: VecEnv, ppo_cfg: PPOConfig, run_cfg: RunConfig, log_dir: str | Path, actor=None,
         auxiliary_loss=None, callbacks: list[Callable[[OnPolicyRunner], None]] | None = None,
+        loggers: list[Callable[[], Mapping[str, float]]] | None = None,
     ) -> None:
         if ddp.is_distributed():
             raise NotImplementedError("the PPO runner is single-process; use --algo fastsac under torchrun")
@@ -43,7 +46,7 @@ class OnPolicyRunner(RunnerBase):
         seed_everything(run_cfg.seed)  # before building networks, so initial weights follow the seed
         self.agent = PPO.from_env(env, ppo_cfg, actor, auxiliary_loss)
         self.iteration = 0  # PPO updates over all calls
-        self._start_run(hook, callbacks)
+        self._start_run(callbacks, loggers)
 
     @property
     def num_updates(self) -> int:
@@ -67,8 +70,8 @@ class OnPolicyRunner(RunnerBase):
         for _ in range(self.agent_cfg.num_steps_per_env):
             self._report_progress(time.perf_counter() - run.start)
             with self._timed("act"):
-                actions = agent.explore(obs, priv)
-            next_obs, next_priv, reward, done, info = self._step_env(run, obs, actions)
+                actions, parts = agent.explore(obs, priv)
+            next_obs, next_priv, reward, done, info = self._step_env(run, actions, parts)
             with self._timed("other"):
                 done, time_outs = done_flags(done, info)
                 final_priv = _terminal_priv(info, next_priv, done)
@@ -83,8 +86,8 @@ class OnPolicyRunner(RunnerBase):
     def learn(self) -> RunResult:
         """Train until a budget of ``run_cfg`` (steps or seconds, counted over resumes) is spent; returns the RunResult.
 
-        Per iteration: a rollout of ``num_steps_per_env`` steps of every env (``agent.explore``, the hook's reward,
-        ``agent.process_env_step``), GAE returns and one PPO update (epochs of mini-batches), then the callbacks.
+        Per iteration: a rollout of ``num_steps_per_env`` steps of every env (``agent.explore``, ``env.step`` with the
+        actor's parts, ``agent.process_env_step``), GAE returns and one PPO update (epochs of mini-batches), then the callbacks.
         The budget is checked between iterations, so a run ends on a whole rollout. Logs, checkpoints and early stops
         (NaN guard, Ctrl-C: the partial rollout is dropped) as `OffPolicyRunner.learn`."""
         agent = self.agent

@@ -16,6 +16,7 @@ import shlex
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,11 +26,10 @@ from tqdm import tqdm
 
 from gaitspan.train import distributed as ddp
 from gaitspan.train.checkpoint import NAN_CHECKPOINT_NAME, RunCheckpoints
-from gaitspan.train.hooks import TrainingHook
 
 log = logging.getLogger(__name__)
 
-TIMERS = ("env", "act", "update", "hook", "other")  # the loop's timed phases; "loop" times the whole loop
+TIMERS = ("env", "act", "update", "other")  # the loop's timed phases; "loop" times the whole loop
 
 
 @dataclass
@@ -140,12 +140,12 @@ class RunnerBase(RunClock, RunCheckpoints):
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.device = torch.device(env.device)
 
-    def _start_run(self, hook, callbacks=None) -> None:
-        """Hook, callbacks, counters and clocks, then resume (run_cfg.resume); last in __init__, once the agent and
-        what the runner's checkpoint adds exist."""
-        self.hook = hook if hook is not None else TrainingHook()
+    def _start_run(self, callbacks: list[Callable[[Any], None]] | None = None,
+                   loggers: list[Callable[[], Mapping[str, float]]] | None = None) -> None:
+        """Callbacks, loggers, counters and clocks, then resume (run_cfg.resume); last in __init__, once the agent
+        and what the runner's checkpoint adds exist."""
         self.callbacks = list(callbacks or [])  # f(runner) after every iteration (e.g. policy snapshots)
-        self.hook.bind(self.agent)
+        self.loggers = list(loggers or [])  # f() -> {tag: value} of extra scalars at every log point
         self.global_step = 0  # vectorised env steps over all calls
         self.wall_seconds = 0.0  # training wall-clock over all calls (resumes included), for the curriculum
         self._call_start: float | None = None  # start of the running learn() call
@@ -213,7 +213,6 @@ class RunnerBase(RunClock, RunCheckpoints):
         )
         self._call_start = start
         obs, priv = self.env.reset()
-        self.hook.on_reset()
         self._observe(obs, priv)
         try:
             yield run, obs, priv
@@ -237,21 +236,20 @@ class RunnerBase(RunClock, RunCheckpoints):
         if hasattr(self.env, "set_training_progress"):
             self.env.set_training_progress(self.training_progress(elapsed))
 
-    def _step_env(self, run: _LoopState, obs: torch.Tensor, actions: torch.Tensor):
-        """env.step, then the hook's reward (its scalars go to the interval's metrics): ``next_obs, next_priv,
+    def _step_env(self, run: _LoopState, actions: torch.Tensor, parts):
+        """``env.step(actions, parts)``, the actor parts the learner acted with handed over (the growth env's SA
+        terms read them); the step's info["metrics"] go to the interval's means. Returns ``next_obs, next_priv,
         reward, done, info``."""
         with self._timed("env"):
-            next_obs, next_priv, reward, done, info = self.env.step(actions)
-        with self._timed("hook"):
-            reward, hook_scalars = self.hook.on_step(obs, actions, next_obs, reward, done, info)
-        run.stats.add_metrics(hook_scalars)
+            next_obs, next_priv, reward, done, info = self.env.step(actions, parts)
+        run.stats.add_metrics(info.get("metrics", {}))
         return next_obs, next_priv, reward, done, info
 
     def _count_step(self, run: _LoopState, reward: torch.Tensor, done: torch.Tensor, info: dict) -> None:
         """Episode returns and lengths (logged for the envs that are done, then restarted); one more step."""
         run.ep_return += reward
         run.ep_length += 1
-        run.stats.add_episodes(run.ep_return, run.ep_length, done, info.get("episode"), self.hook.pop_episode_log())
+        run.stats.add_episodes(run.ep_return, run.ep_length, done, info.get("episode"))
         run.ep_return.masked_fill_(done, 0.0)
         run.ep_length.masked_fill_(done, 0.0)
         self.global_step += 1
@@ -309,9 +307,10 @@ class RunnerBase(RunClock, RunCheckpoints):
         loop = max(self.timers["loop"] - run.last_log_timers["loop"], 1e-9)
         for name in TIMERS:
             values[f"perf/share_{name}"] = (self.timers[name] - run.last_log_timers[name]) / loop
+        for logger in self.loggers:
+            values.update(logger())
         for key, value in values.items():
             run.writer.add_scalar(key, value, self.global_step)
-        self.hook.on_log(run.writer, self.global_step)
         self.last_log = values
         if "rollout/episode_return" in values:
             run.bar.set_postfix(ret=f"{values['rollout/episode_return']:.3g}", refresh=False)
