@@ -189,8 +189,8 @@ def test_train_step_updates_on_mirrored_doubled_batches():
     buffer = agent.make_replay_buffer(env.num_envs)
     obs, priv = env.reset()
     for _ in range(10):
-        actions, _ = agent.explore(obs)
-        next_obs, next_priv, reward, done, _ = env.step(actions)
+        actions, parts = agent.explore(obs)
+        next_obs, next_priv, reward, done, _ = env.step(actions, parts)
         buffer.add(obs, priv, actions, reward, torch.zeros(4), next_obs, next_priv)
         obs, priv = next_obs, next_priv
     seen: list[TransitionBatch] = []

@@ -280,8 +280,8 @@ def _one_update(env, cfg, seed=0):
     obs, priv = env.reset()
     agent.observe(obs, priv)
     for _ in range(cfg.num_steps_per_env):
-        actions, _ = agent.explore(obs, priv)
-        obs, priv, reward, done, info = env.step(actions)
+        actions, parts = agent.explore(obs, priv)
+        obs, priv, reward, done, info = env.step(actions, parts)
         agent.process_env_step(reward, done, info["time_outs"])
         agent.observe(obs, priv)
     agent.compute_returns(priv)
@@ -307,8 +307,8 @@ def test_mirrored_half_starts_at_ratio_one_and_mirrors_the_actions():
     agent = PPO.from_env(env, cfg)
     obs, priv = env.reset()
     for _ in range(cfg.num_steps_per_env):
-        actions, _ = agent.explore(obs, priv)
-        obs, priv, reward, done, info = env.step(actions)
+        actions, parts = agent.explore(obs, priv)
+        obs, priv, reward, done, info = env.step(actions, parts)
         agent.process_env_step(reward, done, info["time_outs"])
     flat = agent.storage.flat()
     mirrored = agent._mirrored_rollout(flat)

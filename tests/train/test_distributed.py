@@ -75,8 +75,8 @@ SCRIPT = textwrap.dedent(
         obs, priv = env.reset()
         agent.observe(ddp.all_gather_cat(obs), ddp.all_gather_cat(priv))
         for _ in range(6):
-            actions, _ = agent.explore(obs)
-            next_obs, next_priv, reward, done, info = env.step(actions)
+            actions, parts = agent.explore(obs)
+            next_obs, next_priv, reward, done, info = env.step(actions, parts)
             replay.add(obs, priv, actions, reward, done & ~info["time_outs"], next_obs, next_priv)
             agent.observe(ddp.all_gather_cat(next_obs), ddp.all_gather_cat(next_priv))
             obs, priv = next_obs, next_priv

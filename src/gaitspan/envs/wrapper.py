@@ -3,9 +3,9 @@
 `train.baselines.EnergyPenaltyEnv`, AMP's style reward `train.amp.AMPStyleEnv`).
 
 It forwards, by name, the `envs.vec_env.VecEnv` contract, the mirror maps, the checkpointed state and the
-curriculum progress, plus the few env attributes the training code reads (spec, cfg, layout, obs_blocks), so
-what a wrapper offers is written here and nowhere is an attribute found by ``__getattr__``. A subclass
-overrides ``step`` (and what it changes of the observation).
+curriculum progress, plus the few env attributes the training code reads (spec, cfg, layout, obs_blocks): what a
+wrapper offers is written here, nothing is forwarded implicitly. A subclass overrides ``step`` (and what it
+changes of the observation).
 
 State: a wrapper that keeps state of its own for the reward (SA prototypes, a discriminator) saves it under
 ``REWARD_STATE_KEY`` of its state_dict, beside its env's keys. Checkpoints written before issue #23 held that

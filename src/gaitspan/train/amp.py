@@ -112,7 +112,7 @@ class AMPStyleEnv(EnvWrapper):
 
     def __init__(self, env: LocomotionEnv, reference: torch.Tensor, cfg: AMPConfig):
         super().__init__(env)
-        self.cfg = cfg
+        self.amp = cfg  # not cfg: that is the wrapped env's EnvConfig (EnvWrapper.cfg)
         self.reference = reference.to(env.device).float()
         self.mean, self.std = self.reference.mean(0), self.reference.std(0) + 1e-2
         self.disc = mlp(self.reference.shape[1], cfg.disc_hidden_dims, 1, layer_norm=False, activation=nn.ReLU)
@@ -138,14 +138,14 @@ class AMPStyleEnv(EnvWrapper):
 
     def update(self) -> dict[str, torch.Tensor]:
         """One discriminator step: least squares on reference (+1) vs policy (-1) pairs, gradient penalty."""
-        b = self.cfg.batch_size
+        b = self.amp.batch_size
         ref = self.reference[torch.randint(len(self.reference), (b,), device=self.reference.device)]
         pol = self.buffer[torch.randint(self.filled, (b,), device=self.buffer.device)]
         ref = ref.clone().requires_grad_(True)
         d_ref, d_pol = self.discriminate(ref), self.discriminate(pol)
         (grad,) = torch.autograd.grad(d_ref.sum(), ref, create_graph=True)
         penalty = grad.square().sum(-1).mean()
-        loss = (d_ref - 1.0).square().mean() + (d_pol + 1.0).square().mean() + 0.5 * self.cfg.gradient_penalty * penalty
+        loss = (d_ref - 1.0).square().mean() + (d_pol + 1.0).square().mean() + 0.5 * self.amp.gradient_penalty * penalty
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
@@ -174,7 +174,7 @@ class AMPStyleEnv(EnvWrapper):
             self._store(pairs)
         metrics = self.update() if self.filled else {}
         metrics["amp_style_reward"] = style.mean()
-        contribution = self.cfg.style_weight * self.dt * style
+        contribution = self.amp.style_weight * self.dt * style
         if "reward_terms" in info:
             info["reward_terms"] = {**info["reward_terms"], "amp_style": contribution}
         info["metrics"] = {**info.get("metrics", {}), **metrics}
@@ -193,7 +193,8 @@ class AMPStyleEnv(EnvWrapper):
 
 
 def train_amp(cfg: Grow, amp: AMPConfig) -> int:
-    """Record (or reload) the seed's motion data, then FastSAC on task + style reward into cfg.out/policy.pt."""
+    """Record (or reload) the seed's motion data, then the preset's learner on task + style reward (`AMPStyleEnv`) into
+    cfg.out/policy.pt."""
     from gaitspan.train.baselines import train_actor
 
     if cfg.torch_threads:

@@ -137,9 +137,8 @@ class RunCheckpoints:
     clock), RNG states, the env's state_dict (a reward wrapper's reward state included, `checkpoint_env_state`)
     and both configs, plus what a runner adds in `_extra_checkpoint_state(path)` and reads back in
     `_load_extra_checkpoint_state(state)`. A checkpoint without ``algo`` is FastSAC's (written before the key
-    existed). Expects ``agent``, ``env``,
-    ``agent_cfg``, ``run_cfg``, ``log_dir``, ``device``, ``global_step``, ``wall_seconds``, ``run_seconds()``
-    and the class attributes ``algo`` and ``log_prefix``.
+    existed). Expects ``agent``, ``env``, ``agent_cfg``, ``run_cfg``, ``log_dir``, ``device``, ``global_step``,
+    ``wall_seconds``, ``run_seconds()`` and the class attributes ``algo`` and ``log_prefix``.
     """
 
     algo = "fastsac"
@@ -158,7 +157,7 @@ class RunCheckpoints:
             "wall_seconds": self.run_seconds(), "rng": rng_state(),
             "agent_cfg": plain_config(self.agent_cfg), "run_cfg": plain_config(self.run_cfg),
         }
-        if hasattr(self.env, "state_dict"):  # optional: toy envs and wrappers may keep no state
+        if hasattr(self.env, "state_dict"):  # optional (`envs.vec_env.CheckpointedEnv`): a toy env may keep none
             state["env"] = self.env.state_dict()
         return state
 

@@ -24,6 +24,7 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
+from gaitspan.envs.vec_env import ActorParts
 from gaitspan.train import distributed as ddp
 from gaitspan.train.checkpoint import NAN_CHECKPOINT_NAME, RunCheckpoints
 
@@ -236,7 +237,7 @@ class RunnerBase(RunClock, RunCheckpoints):
         if hasattr(self.env, "set_training_progress"):
             self.env.set_training_progress(self.training_progress(elapsed))
 
-    def _step_env(self, run: _LoopState, actions: torch.Tensor, parts):
+    def _step_env(self, run: _LoopState, actions: torch.Tensor, parts: ActorParts | None):
         """``env.step(actions, parts)``, the actor parts the learner acted with handed over (the growth env's SA
         terms read them); the step's info["metrics"] go to the interval's means. Returns ``next_obs, next_priv,
         reward, done, info``."""
