@@ -1,4 +1,4 @@
-"""What a grown seed costs per env step: the growth env step with the seed waves (SeedWaveEnv) and the composed
+"""What a grown seed costs per env step: the growth env step with the seed waves (GrowthEnv) and the composed
 actor's action, over the released seed and over the zoo's grown policy, interleaved in one process.
 
     python notes/probes/grown_seed_step_cost.py [--envs 256] [--rounds 8] [--steps 10]
@@ -23,7 +23,8 @@ import torch
 from gaitspan.config.grow import Grow
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor
-from gaitspan.train.grow import SeedWaveEnv, actor_config, grow_env_config, load_seed, observe_seed_scales
+from gaitspan.envs.growth_env import GrowthEnv
+from gaitspan.train.grow import actor_config, grow_env_config, load_seed, observe_seed_scales
 
 ZOO = Path(__file__).resolve().parents[2] / "zoo" / "g1_29dof_gaitspan_cpu" / "policy.pt"
 
@@ -38,7 +39,7 @@ def setup(seed_path: Path | None, envs: int):
     observe_seed_scales(env, actor_cfg, seed)
     actor = GaitSpanActor(seed, env.layout, env.num_obs, env.num_actions, actor_cfg)
     env.set_fixed_command(torch.tensor([[1.5, 0.0, 0.0]] * envs))
-    wrapped = SeedWaveEnv(env, actor)
+    wrapped = GrowthEnv(env, actor, cfg.anchor)
     obs, _ = wrapped.reset()
     return wrapped, actor, obs, env.action_bounds
 
