@@ -29,6 +29,12 @@ def run(*args: str) -> None:
     subprocess.run(args, check=True, cwd=ROOT)
 
 
+def grow_env(config: dict) -> dict:
+    """The run's env options (robot, max_speed, ...): config.json's grow.env, or grow itself for a run written
+    before Grow had parts."""
+    return config["grow"].get("env", config["grow"])
+
+
 def seed_of(config: dict) -> str:
     """The seed the run grew from: its --seed-policy, else the robot's released seed."""
     grow = config["grow"]
@@ -36,7 +42,7 @@ def seed_of(config: dict) -> str:
         return str(grow["seed_policy"])
     from gaitspan.train.grow import released_seed
 
-    return str(released_seed(grow["robot"]))
+    return str(released_seed(grow_env(config)["robot"]))
 
 
 def machine() -> str:
@@ -50,8 +56,8 @@ def grown_entry(run_dir: Path, snapshot: Path, out: Path | None, report: bool, t
     from gaitspan.train.snapshots import read_snapshot
 
     config = json.loads((run_dir / "config.json").read_text())
-    grow = config["grow"]
-    robot, top = grow["robot"], float(grow["max_speed"])
+    grow, env = config["grow"], grow_env(config)
+    robot, top = env["robot"], float(env["max_speed"])
     out = out or ROOT / "zoo" / f"{robot}_gaitspan_cpu"
     if out.exists():
         shutil.rmtree(out)

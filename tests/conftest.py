@@ -14,13 +14,13 @@ import pytest
 import torch
 
 from gaitspan.assets import MissingAssetError, assets_root, find_asset
-from gaitspan.config.grow import Grow
+from gaitspan.config.grow import Grow, replaced
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.log import show_messages
 from gaitspan.policies.gaitspan_actor import GaitSpanActor
 from gaitspan.policies.seed import SeedPolicy
-from gaitspan.train.grow import actor_config, grow_env_config, load_seed
+from gaitspan.train.grow import load_seed
 
 os.environ.setdefault("GAITSPAN_AUTO_DOWNLOAD", "0")
 sys.path.insert(0, str(Path(__file__).parent))  # tests import their helpers (toy_envs) by module name
@@ -112,9 +112,10 @@ def make_grow_setup():
 
     def build(envs: int, residual_hidden_dims: tuple[int, ...]):
         torch.set_num_threads(1)
-        cfg = Grow(envs=envs, threads=1).resolved()
-        actor_cfg = actor_config(cfg, residual_hidden_dims)
-        env_cfg = grow_env_config(cfg, actor_cfg.wave_scales)
+        cfg = replaced(Grow(), {"env": {"envs": envs, "threads": 1},
+                                "actor": {"residual_hidden_dims": residual_hidden_dims}}).resolved()
+        actor_cfg = cfg.actor_config()
+        env_cfg = cfg.env_config(actor_cfg.wave_scales)
         env_cfg.randomization.enabled = False
         env = LocomotionEnv(env_cfg)
         seed = load_seed(None, env)

@@ -20,22 +20,23 @@ STEPS, ENVS = 50, 16
 
 def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray]:
     """name -> (steps, envs) float64 of each named term, 'total', and 'actions' (steps, envs, A)."""
-    from gaitspan.config.grow import Grow
+    from gaitspan.config.grow import Grow, replaced
     from gaitspan.envs.growth_env import GrowthEnv
     from gaitspan.envs.locomotion import LocomotionEnv
     from gaitspan.policies.gaitspan_actor import GaitSpanActor
-    from gaitspan.train.grow import actor_config, grow_env_config, learner, load_seed
+    from gaitspan.train.grow import load_seed, rank_env_config, runner_class
     from gaitspan.train.objective import CoefficientAnchorLoss
     from gaitspan.train.runner_base import RunConfig
 
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as out:
-        cfg = Grow(robot="g1_29dof", seed=0, envs=envs, threads=1, torch_threads=1, steps=steps, progress=False,
-                   snapshot_minutes=0.0, summary=False, out=Path(out)).resolved()
+        cfg = replaced(Grow(), {"seed": 0, "torch_threads": 1, "steps": steps, "progress": False,
+                                "snapshot_minutes": 0.0, "summary": False, "out": Path(out),
+                                "env": {"robot": "g1_29dof", "envs": envs, "threads": 1}}).resolved()
         # As run_grow builds a run.
-        agent_cfg, runner_cls = learner(cfg)
-        actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
-        loco = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
+        agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
+        actor_cfg = cfg.actor_config()
+        loco = LocomotionEnv(rank_env_config(cfg, actor_cfg.wave_scales))
         actor = GaitSpanActor(load_seed(None, loco), loco.layout, loco.num_obs, loco.num_actions, actor_cfg)
         env = GrowthEnv(loco, actor, cfg.anchor)
         runner = runner_cls(env, agent_cfg, RunConfig(steps=steps, seed=cfg.seed, progress_bar=False), cfg.out,

@@ -20,19 +20,19 @@ from pathlib import Path
 
 import torch
 
-from gaitspan.config.grow import Grow
+from gaitspan.config.grow import Grow, replaced
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor
 from gaitspan.envs.growth_env import GrowthEnv
-from gaitspan.train.grow import actor_config, grow_env_config, load_seed, observe_seed_scales
+from gaitspan.train.grow import load_seed, observe_seed_scales
 
 ZOO = Path(__file__).resolve().parents[2] / "zoo" / "g1_29dof_gaitspan_cpu" / "policy.pt"
 
 
 def setup(seed_path: Path | None, envs: int):
-    cfg = Grow(envs=envs, threads=1, max_speed=3.0).resolved()
-    actor_cfg = actor_config(cfg, (256, 128, 64))  # the cpu preset's PPO actor
-    env_cfg = grow_env_config(cfg, actor_cfg.wave_scales)
+    cfg = replaced(Grow(), {"env": {"envs": envs, "threads": 1, "max_speed": 3.0}}).resolved()
+    actor_cfg = cfg.actor_config()  # the cpu preset's actor (residual 256-128-64)
+    env_cfg = cfg.env_config(actor_cfg.wave_scales)
     env_cfg.randomization.enabled = False
     env = LocomotionEnv(env_cfg)
     seed = load_seed(seed_path, env)

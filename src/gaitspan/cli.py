@@ -29,7 +29,7 @@ from tyro.conf import OmitArgPrefixes, Positional
 
 from gaitspan.config.compare import Compare
 from gaitspan.config.eval import ReportConfig, SimVariantName, SweepConfig
-from gaitspan.config.grow import Grow
+from gaitspan.config.grow import PRESETS, Grow, current_flags
 from gaitspan.config.robots import RobotName
 from gaitspan.config.train_seed import TrainSeed
 from gaitspan.errors import GaitSpanError, input_file_problem
@@ -480,6 +480,9 @@ def _usage_error_line(text: str, subcommand: str | None = None) -> str:
                      r"\1: \2 is not a whole number", message)
     message = re.sub(r"Error parsing (--[\w.-]+): could not convert string to float: ('[^']*')",
                      r"\1: \2 is not a number", message)
+    # A config's own check (its __post_init__, `errors.ConfigError`) says which option; tyro prefixes the inner
+    # class name ("Error parsing __tyro-dummy-inner__.actor: ...").
+    message = re.sub(r"Error parsing (?!--)[\w.-]+: ", "", message)
     suggested = _suggestions(text, subcommand)
     if suggested:
         message += f". Perhaps you meant {' or '.join(suggested)}"
@@ -496,19 +499,47 @@ def one_line(text: str) -> str:
     return "; ".join(line.strip() for line in text.strip().splitlines() if line.strip()) or "unknown error"
 
 
+def _subcommand(args: list[str]) -> str | None:
+    """The subcommand a command line names (its first word that is not an option), None if none."""
+    return next((a for a in args if not a.startswith("-")), None)
+
+
+def grow_preset(args: list[str]) -> str:
+    """The preset ``gaitspan grow ARGS`` names with --preset (cpu without one; an unknown name is tyro's to refuse)."""
+    for i, arg in enumerate(args):
+        flag, eq, value = arg.partition("=")
+        if flag == "--preset":
+            value = value if eq else (args[i + 1] if i + 1 < len(args) else "")
+            return value if value in PRESETS else "cpu"
+    return "cpu"
+
+
+def commands_type(preset: str):
+    """The union of subcommands tyro parses: grow over the preset's whole `Grow` instance (`PRESETS`), so every flag
+    overrides that preset and --help shows its values; the others built by their classes."""
+    entries = [Annotated[Grow, tyro.conf.subcommand(name, default=PRESETS[preset])] if cls is Grow else
+               Annotated[typing.Any, tyro.conf.subcommand(name, constructor=cls)] for name, cls in SUBCOMMANDS.items()]
+    return typing.Union[tuple(entries)]  # noqa: UP007 (a runtime union of Annotated entries)
+
+
 def parse(argv: list[str] | None):
-    """The parsed command; a usage error raises SystemExit(2) after printing one ``error:`` line."""
+    """The parsed command; a usage error raises SystemExit(2) after printing one ``error:`` line. A grow command
+    line is read in today's spelling first (`config.grow.current_flags`: the flags run folders' commands use)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    sub = _subcommand(args)
     captured = io.StringIO()
     try:
+        if sub == "grow":
+            at = args.index("grow") + 1
+            args = args[:at] + current_flags(args[at:])
         with contextlib.redirect_stderr(captured):
-            cmd = tyro.extras.subcommand_cli_from_dict(
-                SUBCOMMANDS, args=argv, prog="gaitspan",
-                description="GaitSpan: grow a frozen walking seed into jogging and running.",
-            )
+            cmd = tyro.cli(commands_type(grow_preset(args) if sub == "grow" else "cpu"), args=args, prog="gaitspan",
+                           description="GaitSpan: grow a frozen walking seed into jogging and running.")
+    except GaitSpanError as err:
+        print(f"error: {one_line(str(err))} (see gaitspan {sub} --help)", file=sys.stderr)
+        raise SystemExit(2) from None
     except SystemExit as exit_:
         if exit_.code not in (0, None):
-            args = sys.argv[1:] if argv is None else argv
-            sub = next((a for a in args if not a.startswith("-")), None)
             print(f"error: {_usage_error_line(captured.getvalue(), sub)}", file=sys.stderr)
             raise SystemExit(2) from None
         raise
@@ -531,7 +562,7 @@ def check_seed_first(cmd) -> None:
     else:
         from gaitspan.train.grow import released_seed
 
-        released_seed(cmd.robot)  # NoSeedError names --seed-policy and train-seed
+        released_seed(cmd.env.robot)  # NoSeedError names --seed-policy and train-seed
 
 
 def dispatch(cmd) -> int:

@@ -16,6 +16,11 @@ class GaitSpanError(Exception):
     """Bad input a user can fix: unknown robot, wrong observation size, missing asset, corrupt checkpoint."""
 
 
+class ConfigError(GaitSpanError, ValueError):
+    """A config no run can use, raised by its ``__post_init__``: one line, exit code 2 (tyro reports one met while
+    parsing as a usage error, the same way)."""
+
+
 class ObservationSizeError(GaitSpanError, ValueError):
     """The observation width does not match what the policy was trained on."""
 

@@ -8,7 +8,8 @@ import dataclasses
 import pytest
 import torch
 
-from gaitspan.config.grow import PRESETS, Grow, preset_help
+from gaitspan import cli
+from gaitspan.config.grow import PRESETS, replaced
 from gaitspan.config.rewards import AnchorConfig
 from gaitspan.envs.growth_env import ENV_REWARD_TERM, GrowthEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanPolicy, phase_schedule_weights
@@ -142,11 +143,11 @@ def test_coefficients_and_the_running_residual_can_lengthen_the_hip_swing(g1):
         # At running speed the residual may add +-r_run around a_wave: far beyond the seed's extra swing.
         run = states.clone()
         run[:, actor.command_columns[0]] = 2.2 * actor.command_obs_scale[0]
-        r_run = PRESETS["cpu"]["residual_range_run"]
+        r_run = PRESETS["cpu"].actor.residual_range_run
         assert float(actor.forward_parts(run, run)["residual_scale"].min()) > 0.9 * r_run > 2.5 * 0.5
         walk = states.clone()
         walk[:, actor.command_columns[0]] = 0.5 * actor.command_obs_scale[0]
-        r_walk = PRESETS["cpu"]["residual_range"]
+        r_walk = PRESETS["cpu"].actor.residual_range
         assert float(actor.forward_parts(walk, walk)["residual_scale"].max()) < r_walk + 0.01
 
 
@@ -189,21 +190,22 @@ def test_sa_terms_read_the_pre_reset_state_and_the_actors_g_dyn(g1, monkeypatch)
 
 
 # ------------------------------------------------------------------------------------------- presets
-def test_paper_preset_is_the_papers_setup_and_help_says_so():
-    paper = Grow(preset="paper").resolved()
-    assert (paper.envs, paper.actor_lr, paper.critic_lr, paper.alpha_lr) == (4096, 3e-4, 3e-4, 3e-4)
-    assert paper.actor_warmup_updates == 0 and paper.residual_range is None
-    cpu = Grow(preset="cpu", envs=32).resolved()
-    assert cpu.envs == 32 and cpu.actor_lr == PRESETS["cpu"]["actor_lr"]  # a given value wins
-    source = open(Grow.__module__.replace(".", "/").join(["src/", ".py"])).read()
-    for name in PRESETS["paper"]:
-        assert f"({preset_help(name)})" in source, name  # each preset-set field's help names both values
+def test_paper_preset_is_the_papers_setup():
+    paper = PRESETS["paper"].resolved()
+    fastsac = paper.fastsac
+    assert (paper.env.envs, fastsac.actor_lr, fastsac.critic_lr, fastsac.alpha_lr) == (4096, 3e-4, 3e-4, 3e-4)
+    assert fastsac.actor_warmup_updates == 0 and paper.actor.residual_range is None
+    cpu = cli.parse(["grow", "--preset", "cpu", "--envs", "32"]).resolved()
+    assert cpu.env.envs == 32 and cpu.fastsac.actor_lr == 1e-4  # a given value wins, the rest is the preset's
+    # (what --help says of each preset: tests/train/test_paper_preset.py)
 
 
 @pytest.mark.parametrize("variant", ["gaitspan", "vanilla", "single_scale_16", "global", "hard_partition",
                                      "hardcoded_phase_scaling"])
 def test_every_variant_trains_a_few_steps(variant, tmp_path):
     torch.set_num_threads(1)
-    cfg = Grow(variant=variant, steps=4, seconds=None, envs=2, threads=1, actor_warmup_updates=2, summary=False,
-               snapshot_minutes=0, checkpoint_minutes=100, out=tmp_path / variant)
+    cfg = replaced(PRESETS["cpu"], {"steps": 4, "seconds": None, "summary": False, "snapshot_minutes": 0,
+                                    "checkpoint_minutes": 100, "out": tmp_path / variant,
+                                    "env": {"envs": 2, "threads": 1}, "actor": {"variant": variant},
+                                    "fastsac": {"actor_warmup_updates": 2}})
     assert grow_command(cfg) == 0 and (tmp_path / variant / "policy.pt").exists()

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from gaitspan.config.grow import Grow
+from gaitspan.config.grow import Grow, replaced
 from gaitspan.robots import build_model, get_robot
 from gaitspan.robots.model import FLOOR, mixed_heights
 from gaitspan.train.grow import grow_command
@@ -85,7 +85,8 @@ def test_no_ground_beyond_the_field(mixed):
 
 def test_grow_trains_on_mixed(tmp_path):
     torch.set_num_threads(1)
-    run = Grow(terrain="mixed", steps=2, seconds=None, envs=2, threads=1, actor_warmup_updates=1, summary=False,
-               snapshot_minutes=0, out=tmp_path)
+    run = replaced(Grow(), {"steps": 2, "seconds": None, "summary": False, "snapshot_minutes": 0, "out": tmp_path,
+                            "env": {"terrain": "mixed", "envs": 2, "threads": 1},
+                            "fastsac": {"actor_warmup_updates": 1}})
     assert grow_command(run) == 0
     assert json.loads((tmp_path / "config.json").read_text())["env"]["terrain"] == "mixed"  # the env got it

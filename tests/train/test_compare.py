@@ -199,7 +199,7 @@ def test_every_method_trains_a_few_steps_and_a_second_call_skips_them(tmp_path, 
     for k in range(3):  # one expert per band, each a third of the budget (8 steps: one 24-step rollout)
         assert torch.load(out / "multi_experts" / f"expert_{k}" / "last.pt", weights_only=True)["global_step"] == 24
     finetuned = torch.load(out / "finetune" / "policy.pt", weights_only=True)
-    walk_bound = PRESETS["cpu"]["residual_range"]  # finetune's noise scales with GaitSpan's walking bound
+    walk_bound = PRESETS["cpu"].actor.residual_range  # finetune's noise scales with GaitSpan's walking bound
     assert finetuned["train"]["algo"] == "ppo" and finetuned["arch_config"]["noise_bound"]["walk"] == walk_bound
     first_layer = finetuned["actor_state_dict"]["net.layers.0.weight"]
     assert not torch.allclose(first_layer, TrainableMLP.from_frozen(g1_seed.actor).layers[0].weight)  # trained
@@ -249,14 +249,13 @@ def test_every_ablation_trains_something_different(tmp_path):
 
     from gaitspan.config.compare import GROW_FLAGS, SAME_RUN, Compare
     from gaitspan.train.comparison_runs import grow_config
-    from gaitspan.train.grow import actor_config, grow_env_config
 
     cfg = Compare(steps=24, out=tmp_path)
     effective = {}
     for method in GROW_FLAGS:
         grow = grow_config(cfg, method, tmp_path / method).resolved()
-        actor = actor_config(grow, (8,))
-        env = dataclasses.asdict(grow_env_config(grow, actor.wave_scales))
+        actor = grow.actor_config()
+        env = dataclasses.asdict(grow.env_config(actor.wave_scales))
         effective[method] = json.dumps([actor.to_dict(), env, dataclasses.asdict(grow.anchor)], sort_keys=True,
                                        default=str)
     same = {}
@@ -265,7 +264,7 @@ def test_every_ablation_trains_something_different(tmp_path):
     assert sorted(sorted(group) for group in same.values() if len(group) > 1) == sorted(
         sorted([a, b]) for a, b in SAME_RUN.items())
     vanilla = grow_config(cfg, "vanilla", tmp_path).resolved()
-    assert actor_config(vanilla, (8,)).variant == "vanilla" and grow_env_config(vanilla, ()).rewards.hslip is None
+    assert vanilla.actor_config().variant == "vanilla" and vanilla.env_config().rewards.hslip is None
 
 
 def test_a_method_another_process_trains_is_skipped_not_mixed(tmp_path):

@@ -9,49 +9,58 @@ import re
 import pytest
 
 from gaitspan import cli
-from gaitspan.config.grow import CPU_SECONDS, PAPER_ITERATIONS, PRESETS, Grow, preset_budget
+from gaitspan.config.grow import CPU_SECONDS, PAPER_ITERATIONS, PRESETS, Grow, preset_budget, replaced
 from gaitspan.config.robots import ROBOT_NAMES
 from gaitspan.sim import backends
 
 
+def grow(*args: str) -> Grow:
+    """What `gaitspan grow ARGS` parses to."""
+    return cli.parse(["grow", *args])
+
+
 def test_grow_with_no_options_is_todays_cpu_run():
-    cfg = Grow().resolved()
-    assert (cfg.preset, cfg.algo, cfg.envs, cfg.backend, cfg.terrain, cfg.seconds, cfg.steps) == (
+    assert grow() == Grow() == PRESETS["cpu"]
+    cfg = grow().resolved()
+    assert (cfg.preset, cfg.algo, cfg.env.envs, cfg.env.backend, cfg.env.terrain, cfg.seconds, cfg.steps) == (
         "cpu", "ppo", 256, "cpu", "flat", 300.0, None)
-    assert (cfg.residual_range, cfg.residual_range_run, cfg.actor_warmup_updates, cfg.feet_phase) == (
-        0.5, 1.5, 300, "walking")
-    assert Grow().preset_notes() == []
+    assert (cfg.actor.residual_range, cfg.actor.residual_range_run, cfg.fastsac.actor_warmup_updates,
+            cfg.rewards.feet_phase) == (0.5, 1.5, 300, "walking")
+    assert grow().preset_notes() == []
     # a budget given alone is the only budget (compare passes --steps alone to every method)
-    assert (Grow(steps=10).resolved().seconds, Grow(seconds=60.0).resolved().steps) == (None, None)
+    assert (grow("--steps", "10").resolved().seconds, grow("--seconds", "60").resolved().steps) == (None, None)
+    assert replaced(Grow(), {"steps": 10}).resolved().seconds is None
 
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_the_paper_preset_trains_each_robot_for_the_papers_iterations(robot, monkeypatch):
     monkeypatch.setattr(backends, "auto_backend", lambda: ("warp", None))
-    cfg = Grow(preset="paper", robot=robot).resolved()
+    cfg = grow("--preset", "paper", "--robot", robot).resolved()
     expected = {"g1": 50_000, "t1": 100_000, "k1": 100_000}[robot.split("_")[0]]
     assert (cfg.steps, cfg.seconds) == (expected, None)
-    assert (cfg.algo, cfg.envs, cfg.terrain, cfg.backend) == ("fastsac", 4096, "mixed", "warp")
-    assert (cfg.actor_lr, cfg.critic_lr, cfg.alpha_lr, cfg.residual_range) == (3e-4, 3e-4, 3e-4, None)
-    notes = Grow(preset="paper", robot=robot).preset_notes()
+    assert (cfg.algo, cfg.env.envs, cfg.env.terrain, cfg.env.backend) == ("fastsac", 4096, "mixed", "warp")
+    fastsac = cfg.fastsac
+    assert (fastsac.actor_lr, fastsac.critic_lr, fastsac.alpha_lr, cfg.actor.residual_range) == (3e-4, 3e-4, 3e-4, None)
+    notes = grow("--preset", "paper", "--robot", robot).preset_notes()
     assert notes == [f"note: --preset paper: {expected:,} steps of 4096 envs, the paper's "
                      f"{robot.split('_')[0].upper()} training iterations (--seconds or --steps to change)"]
     monkeypatch.setattr(backends, "require_backend", lambda backend: None)  # as on a machine with MuJoCo Warp
-    cli.check_options(Grow(preset="paper", robot=robot))  # a budget, a backend, envs that fit in memory
+    cli.check_options(grow("--preset", "paper", "--robot", robot))  # a budget, a backend, envs that fit in memory
 
 
 def test_without_cuda_the_paper_preset_says_it_runs_on_the_cpu(monkeypatch):
     monkeypatch.setattr(backends, "auto_backend", lambda: ("cpu", "torch sees no CUDA GPU"))
-    cfg = Grow(preset="paper").resolved()
-    assert cfg.backend == "cpu" and cfg.terrain == "mixed"
-    first = Grow(preset="paper").preset_notes()[0]
+    cfg = grow("--preset", "paper").resolved()
+    assert cfg.env.backend == "cpu" and cfg.env.terrain == "mixed"
+    first = grow("--preset", "paper").preset_notes()[0]
     assert first.startswith("note: --preset paper: torch sees no CUDA GPU, so the physics runs on the CPU backend")
     # given values win, and leave nothing to note
-    given = Grow(preset="paper", backend="cpu", terrain="flat", seconds=60.0, envs=8)
-    assert (given.resolved().backend, given.resolved().terrain, given.resolved().steps) == ("cpu", "flat", None)
+    given = grow("--preset", "paper", "--backend", "cpu", "--terrain", "flat", "--seconds", "60", "--envs", "8")
+    resolved = given.resolved()
+    assert (resolved.env.backend, resolved.env.terrain, resolved.steps, resolved.env.envs) == ("cpu", "flat", None, 8)
     assert given.preset_notes() == []
-    assert Grow(preset="paper", backend="warp").resolved().backend == "warp"  # asked for: require_backend checks it
-    cli.check_options(Grow(preset="paper"))  # no "no budget" error: the paper's steps are the budget
+    assert grow("--preset", "paper", "--backend", "warp").resolved().env.backend == "warp"  # require_backend checks
+    cli.check_options(grow("--preset", "paper"))  # no "no budget" error: the paper's steps are the budget
 
 
 def test_auto_backend_names_why_not(monkeypatch):
@@ -65,12 +74,26 @@ def test_auto_backend_names_why_not(monkeypatch):
 def test_budgets_and_help_say_the_papers_values(capsys):
     assert set(PAPER_ITERATIONS) == {name.split("_")[0] for name in ROBOT_NAMES}
     assert preset_budget("cpu", "t1_29dof") == {"seconds": CPU_SECONDS}
-    assert PRESETS["paper"]["backend"] == "auto" and PRESETS["paper"]["terrain"] == "mixed"
+    assert PRESETS["paper"].env.backend == "auto" and PRESETS["paper"].env.terrain == "mixed"
     assert cli.main(["grow", "--preset", "paper", "--help"]) == 0
     text = " ".join(line.strip("│ ") for line in capsys.readouterr().out.splitlines())
-    for words in ("paper: fastsac", "paper: 4096", "paper: auto", "paper: mixed", "G1 50,000", "T1 and K1 100,000",
-                  "1 rad action cap", "The paper preset, whole"):
+    for words in ("G1 50,000", "T1 and K1 100,000", "1 rad action cap", "The paper preset, whole"):
         assert words in text, words
+
+
+@pytest.mark.parametrize("preset", ["cpu", "paper"])
+def test_help_shows_the_presets_own_values(preset, capsys, help_entries):
+    """`--preset X --help` gives X's value as the default of every option the two presets set differently."""
+    other = "paper" if preset == "cpu" else "cpu"
+    ours, theirs = cli.options(PRESETS[preset]), cli.options(PRESETS[other])
+    differing = {flag: value for flag, value in ours.items() if theirs[flag] != value}
+    assert {"--algo", "--envs", "--backend", "--terrain", "--feet-phase", "--residual-range", "--fastsac.actor-lr",
+            "--fastsac.actor-warmup-updates", "--ppo.actor-hidden-dims"} <= set(differing)
+    assert cli.main(["grow", "--preset", preset, "--help"]) == 0
+    entries = help_entries(capsys.readouterr().out)
+    for flag, value in differing.items():
+        shown = " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
+        assert f"(default: {shown})" in entries[flag], (flag, entries[flag])
 
 
 def test_iterations_match_the_papers_robot_table(assets):

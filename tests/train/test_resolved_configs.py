@@ -100,18 +100,18 @@ def parse_grow(line: str):
 def grow_configs(cfg) -> dict:
     """What a run of ``cfg`` (as parsed) trains with: its run, env, reward, anchor, actor and learner configs, and
     the notes it prints first."""
-    from gaitspan.train.grow import actor_config, grow_env_config, learner
+    from gaitspan.train.grow import rank_env_config, runner_class
 
     notes = cfg.preset_notes()
     cfg = cfg.resolved()
-    agent_cfg, runner_cls = learner(cfg)
-    actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
-    env_cfg = grow_env_config(cfg, actor_cfg.wave_scales)
+    agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
+    actor_cfg = cfg.actor_config()
+    env_cfg = rank_env_config(cfg, actor_cfg.wave_scales)
     run = dict(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                checkpoint_minutes=cfg.checkpoint_minutes, progress=cfg.progress, overwrite=cfg.overwrite,
                snapshot_minutes=cfg.snapshot_minutes, snapshot_probe=cfg.snapshot_probe, summary=cfg.summary,
-               out=cfg.out, torch_threads=cfg.torch_threads, seed_policy=cfg.seed_policy, robot=cfg.robot,
-               max_speed=cfg.max_speed, threads=cfg.threads, preset=cfg.preset)
+               out=cfg.out, torch_threads=cfg.torch_threads, seed_policy=cfg.seed_policy, robot=cfg.env.robot,
+               max_speed=cfg.env.max_speed, threads=cfg.env.threads, preset=cfg.preset)
     return plain({"run": run, "notes": notes, "env": dataclasses.asdict(env_cfg),
                   "rewards": dataclasses.asdict(env_cfg.rewards), "anchor": dataclasses.asdict(cfg.anchor),
                   "actor": actor_cfg.to_dict(), "learner": {"runner": runner_cls.__name__,
@@ -123,11 +123,12 @@ _LAYOUTS: dict[str, object] = {}
 
 def seed_layout_env(cfg):
     """A one-env growth env of cfg's robot without the wave_phase block (baselines read its layout and sizes)."""
+    from gaitspan.config.grow import replaced
     from gaitspan.train.baselines import growth_env
 
-    robot = cfg.robot
+    robot = cfg.env.robot
     if robot not in _LAYOUTS:
-        _LAYOUTS[robot] = growth_env(dataclasses.replace(cfg, envs=1, threads=1))
+        _LAYOUTS[robot] = growth_env(replaced(cfg, {"env": {"envs": 1, "threads": 1}}))
     return _LAYOUTS[robot]
 
 
@@ -139,14 +140,14 @@ def baseline_configs(method: str, cfg) -> dict:
     from gaitspan.config.rewards import TaskRewardConfig
     from gaitspan.train import baselines
     from gaitspan.train.amp import AMPConfig
-    from gaitspan.train.grow import grow_env_config, learner
+    from gaitspan.train.grow import rank_env_config, runner_class
 
-    agent_cfg, runner_cls = learner(cfg)
+    agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
     out = {"learner": {"runner": runner_cls.__name__, **dataclasses.asdict(agent_cfg)},
            "run": dict(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume, out=cfg.out,
                        torch_threads=cfg.torch_threads, seed_policy=cfg.seed_policy)}
     if method in ("scratch", "scratch_residual", "finetune"):
-        out["env"] = dataclasses.asdict(grow_env_config(cfg, ()))
+        out["env"] = dataclasses.asdict(rank_env_config(cfg))
     if method == "scratch_residual":
         env = seed_layout_env(cfg)
         out["arch"] = dataclasses.asdict(baselines.scratch_residual_config(cfg, env, agent_cfg.actor_hidden_dims))
@@ -154,8 +155,8 @@ def baseline_configs(method: str, cfg) -> dict:
         env = seed_layout_env(cfg)
         bound = baselines.noise_bound(cfg, env)
         out["noise_bound"] = None if bound is None else dataclasses.asdict(bound)
-        out["log_std"] = (baselines.DEFAULT_LOG_STD_INIT if cfg.residual_log_std_init is None
-                          else cfg.residual_log_std_init)
+        out["log_std"] = (baselines.DEFAULT_LOG_STD_INIT if cfg.actor.residual_log_std_init is None
+                          else cfg.actor.residual_log_std_init)
     if method == "multi_experts":
         share = len(MULTI_EXPERT_BANDS)
         steps = None if cfg.steps is None else max(cfg.steps // share, 1)
@@ -167,10 +168,10 @@ def baseline_configs(method: str, cfg) -> dict:
                                    "env": dataclasses.asdict(baselines.band_env_config(expert, band))})
     if method == "amp":  # as train.amp.reference_pairs and train_amp build their envs
         amp = AMPConfig()
-        reference = dataclasses.replace(grow_env_config(cfg, ()), num_envs=amp.reference_envs, seed=cfg.seed + 1,
+        reference = dataclasses.replace(rank_env_config(cfg), num_envs=amp.reference_envs, seed=cfg.seed + 1,
                                         commands=CommandConfig.growth(amp.reference_max_speed),
                                         rewards=TaskRewardConfig.walking())
-        task = grow_env_config(cfg, ())
+        task = rank_env_config(cfg)
         task = dataclasses.replace(task, rewards=dataclasses.replace(task.rewards, hslip=None))
         out["reference_env"], out["env"] = dataclasses.asdict(reference), dataclasses.asdict(task)
     return plain(out)

@@ -10,7 +10,6 @@ import contextlib
 import copy
 import math
 import warnings
-from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -27,78 +26,8 @@ from gaitspan.algos.networks import (
 from gaitspan.algos.normalizer import EmpiricalNormalizer
 from gaitspan.algos.replay import ReplayBuffer, TransitionBatch
 from gaitspan.algos.symmetry import SymmetryAugmenter
+from gaitspan.config.learners import FastSACConfig, fastsac_preset  # noqa: F401 (the configs run here, re-exported)
 from gaitspan.envs.vec_env import ActorParts, VecEnv
-
-
-@dataclass
-class FastSACConfig:
-    """FastSAC hyper-parameters. Defaults are the paper's (`fastsac_preset("paper")`)."""
-
-    # networks
-    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    critic_hidden_dims: tuple[int, ...] = (768, 384, 192)
-    layer_norm: bool = True  # actor and critics
-    num_critics: int = 2
-    num_atoms: int = 101
-    v_min: float = -20.0
-    v_max: float = 20.0
-    log_std_min: float = -5.0
-    log_std_max: float = 0.0
-    # optimisation (AdamW for actor, critic and log alpha)
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    alpha_lr: float = 3e-4
-    weight_decay: float = 1e-3
-    adam_betas: tuple[float, float] = (0.9, 0.95)
-    max_grad_norm: float = 0.0  # 0 disables clipping
-    batch_size: int = 8192  # transitions per gradient step, before symmetry doubling
-    num_updates_per_step: int = 8  # critic gradient steps per vectorised env step
-    policy_frequency: int = 4  # one actor (and nothing else) step every this many critic steps
-    # Critic steps before the first actor/alpha step. 0 from scratch; when the actor starts from a working
-    # policy (GaitSpan's seed waves), a random critic would steer it away from walking before it knows better.
-    actor_warmup_updates: int = 0
-    gamma: float = 0.97
-    tau: float = 0.125  # Polyak factor of the target critics, applied after every critic step
-    # entropy
-    alpha_init: float = 1e-3
-    autotune_alpha: bool = True
-    target_entropy_per_action: float = 0.0  # target entropy = num_actions * this (Holosoma: 0)
-    # data
-    buffer_size_per_env: int = 1024
-    learning_starts: int = 10  # env steps collected before the first update
-    obs_normalization: bool = True
-    obs_clip: float = 10.0
-    use_symmetry: bool = True  # only if the env provides mirror functions
-    # speed
-    bf16: bool = True  # autocast in bf16 on CUDA; ignored on CPU
-    compile: bool = False
-
-    @property
-    def actor_layer_norm(self) -> bool:
-        """The actor's layer norm under PPOConfig's name, so callers read one field whatever the learner."""
-        return self.layer_norm
-
-
-def fastsac_preset(name: str) -> FastSACConfig:
-    """`paper`: the paper's setup (meant for 4096 envs on a GPU).
-
-    `cpu`: for a 2-core machine with ~64-256 envs: smaller networks (actor and critic 256-128-64), batch
-    1024 (2048 with mirrored copies), 2 critic steps per env step with an actor step every 2 (the paper's
-    actor:critic ratio 1:4 becomes 1:2 so the few updates still move the policy). All other values as in
-    the paper. About 10 env steps/s on 2 cores (updates dominate).
-    """
-    if name == "paper":
-        return FastSACConfig()
-    if name == "cpu":
-        return replace(
-            FastSACConfig(),
-            actor_hidden_dims=(256, 128, 64),
-            critic_hidden_dims=(256, 128, 64),
-            batch_size=1024,
-            num_updates_per_step=2,
-            policy_frequency=2,
-        )
-    raise ValueError(f"unknown FastSAC preset {name!r} (choose 'paper' or 'cpu')")
 
 
 def _log_one_minus_tanh_sq(u: torch.Tensor) -> torch.Tensor:

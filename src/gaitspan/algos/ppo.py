@@ -30,77 +30,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
 
 from gaitspan.algos.networks import ComposedActor, GaussianActor, action_box, mlp
 from gaitspan.algos.normalizer import EmpiricalNormalizer
+from gaitspan.config.learners import PPOConfig, ppo_preset  # noqa: F401 (the configs run here, re-exported)
 from gaitspan.envs.vec_env import ActorParts, MirroredEnv, VecEnv
-
-
-@dataclass
-class PPOConfig:
-    """PPO hyper-parameters; defaults are rsl_rl's (`ppo_preset("paper")`)."""
-
-    # networks
-    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)  # plain GaussianActor only (a composed actor brings its own)
-    actor_layer_norm: bool = True
-    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)  # ELU MLP on the normalised privileged observation
-    noise_std_type: str = "parameter"  # "parameter": learned per-action log std; "actor": the actor's log_std head
-    init_noise_log_std: float = -2.0  # log(sigma / s) at the start ("parameter" only)
-    noise_log_std_bounds: tuple[float, float] = (-7.0, 1.0)  # clamp of log(sigma / s): no collapse, no blow-up
-    # "bound": sigma = s * exp(log_std), exploration grows with the residual's bound s (8x from walking to
-    # running with the cpu preset); "absolute": sigma = exp(log_std) raw units at every speed (session 3: the
-    # grown policy fell at >= 1.5 m/s with s = 4 and stood with s capped at 2, so the bound's growth is suspect).
-    noise_reference: str = "bound"
-    # rollout
-    num_steps_per_env: int = 24
-    gamma: float = 0.99
-    lam: float = 0.95
-    # update
-    num_learning_epochs: int = 5
-    num_mini_batches: int = 4
-    clip_param: float = 0.2
-    value_loss_coef: float = 1.0
-    use_clipped_value_loss: bool = True
-    entropy_coef: float = 0.01  # 0.005 is typical when fine-tuning a walking policy
-    learning_rate: float = 1e-3
-    schedule: str = "adaptive"  # "adaptive" (KL-driven) | "fixed"
-    desired_kl: float = 0.01
-    max_grad_norm: float = 1.0
-    # data
-    obs_normalization: bool = True
-    obs_clip: float = 10.0
-    # left/right symmetry (rsl_rl's symmetry extension; needs an env with mirror functions)
-    symmetry_augmentation: bool = False  # every mini-batch also trains on its mirrored copy
-    symmetry_loss_coef: float = 0.0  # weight of ||mu(mirror(s)) - mirror(mu(s))||^2 (raw units), 0 = off
-
-    def __post_init__(self) -> None:
-        if self.noise_std_type not in ("parameter", "actor"):
-            raise ValueError(f"noise_std_type must be 'parameter' or 'actor', got {self.noise_std_type!r}")
-        if self.noise_reference not in ("bound", "absolute"):
-            raise ValueError(f"noise_reference must be 'bound' or 'absolute', got {self.noise_reference!r}")
-        if self.schedule not in ("adaptive", "fixed"):
-            raise ValueError(f"schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
-        if self.symmetry_loss_coef < 0:
-            raise ValueError(f"symmetry_loss_coef must be >= 0, got {self.symmetry_loss_coef}")
-
-    @property
-    def uses_symmetry(self) -> bool:
-        """Whether either symmetry extension (augmentation or the mirror loss) is on."""
-        return self.symmetry_augmentation or self.symmetry_loss_coef > 0
-
-
-def ppo_preset(name: str) -> PPOConfig:
-    """`paper`: rsl_rl's defaults (thousands of envs on a GPU). `cpu`: 256-128-64 actor and critic for a
-    2-core machine with ~64-256 envs; the rest unchanged (PPO's update is already a small share there)."""
-    if name == "paper":
-        return PPOConfig()
-    if name == "cpu":
-        return replace(PPOConfig(), actor_hidden_dims=(256, 128, 64), critic_hidden_dims=(256, 128, 64))
-    raise ValueError(f"unknown PPO preset {name!r} (choose 'paper' or 'cpu')")
 
 
 class RolloutStorage:

@@ -24,22 +24,23 @@ MethodName = Literal[
 ]
 METHOD_NAMES: tuple[str, ...] = get_args(MethodName)
 
-# `Grow` fields per ablation ("anchor": AnchorConfig fields); gaitspan is Grow's defaults.
+# The `Grow` each ablation trains, as changes to the preset's (`config.grow.replaced`: a dict changes that part's
+# fields); gaitspan is the preset itself.
 GROW_FLAGS: dict[str, dict[str, Any]] = {
     "gaitspan": {},
     # The components group's vanilla is the paper's seed-residual baseline: no memory *and* no H-SLIP (with
     # H-SLIP on, the vanilla architecture is hslip_only). `gaitspan grow --variant vanilla` alone keeps H-SLIP:
     # that is the composition variant of the supplementary figure.
-    "vanilla": {"variant": "vanilla", "ablation": "gaitwave_only"},
+    "vanilla": {"actor": {"variant": "vanilla"}, "ablation": "gaitwave_only"},
     "gaitwave_only": {"ablation": "gaitwave_only"},
     "hslip_only": {"ablation": "hslip_only"},
-    "hardcoded_phase_scaling": {"variant": "hardcoded_phase_scaling"},
-    "single_scale_16": {"variant": "single_scale_16"},
-    "global": {"variant": "global"},
-    "hard_partition": {"variant": "hard_partition"},
-    "slip1": {"hslip_levels": ("global",)},
-    "slip2": {"hslip_levels": ("upper", "lower")},
-    "slip3": {"hslip_levels": ("global", "upper", "lower")},  # = gaitspan's configuration
+    "hardcoded_phase_scaling": {"actor": {"variant": "hardcoded_phase_scaling"}},
+    "single_scale_16": {"actor": {"variant": "single_scale_16"}},
+    "global": {"actor": {"variant": "global"}},
+    "hard_partition": {"actor": {"variant": "hard_partition"}},
+    "slip1": {"rewards": {"hslip_levels": ("global",)}},
+    "slip2": {"rewards": {"hslip_levels": ("upper", "lower")}},
+    "slip3": {"rewards": {"hslip_levels": ("global", "upper", "lower")}},  # = gaitspan's configuration
     "no_seed_anchor": {"anchor": {"seed_anchor": 0.0}},
     "no_residual_compactness": {"anchor": {"residual": 0.0}},
     "no_self_similarity": {"anchor": {"self_similarity": 0.0}},

@@ -207,7 +207,7 @@ def _budget_text(cfg: Compare) -> str:
         parts.append(f"{cfg.budget_seconds:g} s of training wall-clock")
     if cfg.steps is not None:
         parts.append(f"{cfg.steps} vectorised env steps")
-    algo = cfg.algo or PRESETS[cfg.preset]["algo"]
+    algo = cfg.algo or PRESETS[cfg.preset].algo
     return (" and at most ".join(parts) + f" per method{' and repeat' if cfg.repeats > 1 else ''} "
             f"({cfg.preset} preset, {algo} learner, {_seeds_text(cfg)})")
 

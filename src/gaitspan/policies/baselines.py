@@ -26,8 +26,11 @@ import torch.nn.functional as F
 from torch import nn
 
 from gaitspan.algos.networks import ComposedActor, GaussianActor, mlp
+from gaitspan.config.rewards import GateConfig
 from gaitspan.errors import GaitSpanError
+from gaitspan.policies.gaitspan_actor import speed_gated_bound
 from gaitspan.policies.seed import FrozenMLP, JointMismatchError, MLPSpec
+from gaitspan.rewards.manager import dynamic_gate
 from gaitspan.safe_io import PolicyLoadError, check_plain
 
 BASELINE_FORMAT = "gaitspan-baseline-v1"
@@ -83,23 +86,22 @@ class TrainableMLP(nn.Module):
 
 @dataclass
 class ResidualBound:
-    """GaitSpan's speed-gated residual bound r(v) = r_walk + (r_run - r_walk) * sigmoid((|v_cmd| - c) / w)
-    (the g_dyn gate on the commanded planar speed); r_run None: r_walk at every speed."""
+    """GaitSpan's speed-gated residual bound r(v) = r_walk + (r_run - r_walk) g_dyn(v) (`speed_gated_bound`, with
+    the g_dyn gate of `rewards.manager.dynamic_gate`) on the command an observation holds; r_run None: r_walk at
+    every speed. Saved flat in a baseline's arch_config."""
 
     walk: float
     run: float | None = None
-    gate_center: float = 1.1
-    gate_width: float = 0.1
+    gate_center: float = GateConfig.center
+    gate_width: float = GateConfig.width
     command_columns: tuple[int, int] = (0, 1)  # observation columns of the (vx, vy) command
     command_scale: float = 1.0
 
     def __call__(self, obs_raw: torch.Tensor, action_dim: int) -> torch.Tensor:
-        bound = torch.full((obs_raw.shape[0], action_dim), self.walk, device=obs_raw.device)
-        if self.run is None:
-            return bound
-        speed = torch.linalg.vector_norm(obs_raw[..., list(self.command_columns)] / self.command_scale, dim=-1)
-        gate = torch.sigmoid((speed - self.gate_center) / self.gate_width)
-        return bound + (self.run - self.walk) * gate[:, None]
+        """(N, action_dim) bound for raw observations (N, obs_dim)."""
+        command = obs_raw[..., list(self.command_columns)] / self.command_scale
+        g_dyn = dynamic_gate(command, GateConfig(self.gate_center, self.gate_width))
+        return speed_gated_bound(self.walk, self.run, g_dyn, action_dim)
 
 
 class FinetuneActor(nn.Module):
@@ -133,11 +135,18 @@ class ScratchResidualConfig:
     residual_log_std_init: float | None = None
     residual_range: float | None = None  # |a_res| bound while walking (None: the half box)
     residual_range_run: float | None = None  # ... at running speed, through g_dyn (None: residual_range)
-    gate_center: float = 1.1
-    gate_width: float = 0.1
+    gate_center: float = GateConfig.center
+    gate_width: float = GateConfig.width
     base_input_scale: float = 0.25  # a_base enters the residual as joint-target radians, as GaitSpan's seed wave
     command_columns: tuple[int, int] = (0, 1)  # observation columns of the (vx, vy) command
     command_scale: float = 1.0
+
+    def residual_bound(self) -> ResidualBound | None:
+        """The residual's speed-gated bound (None: the whole action box)."""
+        if self.residual_range is None:
+            return None
+        return ResidualBound(self.residual_range, self.residual_range_run, self.gate_center, self.gate_width,
+                             self.command_columns, self.command_scale)
 
 
 class ScratchResidualActor(nn.Module):
@@ -153,9 +162,7 @@ class ScratchResidualActor(nn.Module):
         low, high = torch.as_tensor(action_low).float(), torch.as_tensor(action_high).float()
         self.register_buffer("box_centre", (high + low) / 2, persistent=False)
         self.register_buffer("box_half", (high - low) / 2, persistent=False)
-        self.bound = None if cfg.residual_range is None else ResidualBound(
-            cfg.residual_range, cfg.residual_range_run, cfg.gate_center, cfg.gate_width, cfg.command_columns,
-            cfg.command_scale)
+        self.bound = cfg.residual_bound()
         self.residual = GaussianActor(cfg.obs_dim + cfg.action_dim, cfg.action_dim, cfg.hidden_dims, cfg.layer_norm,
                                       cfg.log_std_min, cfg.log_std_max)
         if cfg.residual_log_std_init is not None:  # as GaitSpanActor: the tanh-bounded head's bias

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import tempfile
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -44,21 +44,17 @@ import torch
 from torch import nn
 
 from gaitspan.algos.networks import GaussianActor
-from gaitspan.envs.gait import composite_scales, split_wave_phase_features
+from gaitspan.config.actor import COMPOSITIONS, VARIANTS, GaitSpanActorConfig  # noqa: F401 (re-exported)
+from gaitspan.envs.gait import split_wave_phase_features
 from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsBlocks, ObsLayout, ObsTerm
 from gaitspan.errors import GaitSpanError, ObservationSizeError
-from gaitspan.policies.gaitwave import DEFAULT_SCALES, CoefficientMemory, MemoryConfig
+from gaitspan.policies.gaitwave import CoefficientMemory
 from gaitspan.policies.lineage import plain_ranges, seed_lineage, trained_command_ranges
 from gaitspan.policies.seed import FrozenMLP, SeedPolicy, export_onnx
+from gaitspan.rewards.manager import dynamic_gate
 from gaitspan.safe_io import PolicyLoadError, check_plain, load_plain
 
 PAYLOAD_FORMAT = "gaitspan-policy-v1"
-VARIANTS = ("gaitspan", "vanilla", "single_scale_16", "global", "hard_partition", "hardcoded_phase_scaling")
-COMPOSITIONS = ("additive", "normalised")
-_VARIANT_MEMORY = {"single_scale_16": dict(resolutions=(16,)), "global": dict(resolutions=(1,)),
-                   "hard_partition": dict(resolutions=(8,), retrieval="hard")}
-
-
 def phase_schedule_weights(speed: torch.Tensor, scales: tuple[float, ...], walk_speed: float = 1.0,
                            top_speed: float = 2.2) -> torch.Tensor:
     """(N, K) wave weights of the hard-coded phase-scaling baseline: rho(v) = 1 up to walk_speed, then linear to
@@ -77,72 +73,17 @@ def phase_schedule_weights(speed: torch.Tensor, scales: tuple[float, ...], walk_
     return weights
 
 
-@dataclass
-class GaitSpanActorConfig:
-    """The composed actor's architecture and bounds; saved with a grown policy (`to_dict` / `from_dict`)."""
-    variant: str = "gaitspan"
-    scales: tuple[float, ...] = DEFAULT_SCALES  # rho_k; rho_0 = 1 is the seed's own rhythm
-    memory: MemoryConfig = field(default_factory=lambda: MemoryConfig(init="zero", init_output_weight_scale=0.0))
-    """Coefficient memory; the variant fixes resolutions / retrieval. 'zero' init: the additive form starts as
-    the seed exactly."""
-    composition: str = "additive"
-    """additive: a_seed^(0) + sum_k alpha_k a^(k), alpha starts at 0 | normalised: the convex blend."""
-    residual_hidden_dims: tuple[int, ...] = (512, 256, 128)
-    layer_norm: bool = True
-    log_std_min: float = -5.0
-    log_std_max: float = 0.0
-    residual_log_std_init: float | None = None  # None: mid-range, as GaussianActor
-    residual_range: float | None = None
-    """|a_res| bound while walking, raw action units (None: half the action box)."""
-    residual_range_run: float | None = None
-    """|a_res| bound at running speed, reached as g_dyn -> 1 (None: residual_range at every speed)."""
-    gate_center: float = 1.1
-    """g_dyn = sigmoid((|v_cmd| - center) / width), the same gate as H-SLIP's (HSlipConfig)."""
-    gate_width: float = 0.1
-    seed_action_input_scale: float = 0.25  # a_seed^(0) enters the residual as joint-target radians
-    default_command_bound: float = 1.0  # |vx|, |vy| box for R_seed where the seed's metadata gives none
-    wave_phase_start: int | None = None  # column of the wave_phase block; None: right after the seed layout
-
-    def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ValueError(f"unknown GaitSpan variant {self.variant!r} (choose from {', '.join(VARIANTS)})")
-        if not self.scales or self.scales[0] != 1.0:
-            raise ValueError(f"scales must start with 1.0 (the seed's own rhythm), got {self.scales}")
-        if self.composition not in COMPOSITIONS:
-            raise ValueError(f"unknown composition {self.composition!r} (choose from {', '.join(COMPOSITIONS)})")
-
-    @property
-    def wave_scales(self) -> tuple[float, ...]:
-        """The scales the actor queries its seed at, and what the env encodes for a plain seed (none for vanilla)."""
-        return () if self.variant == "vanilla" else tuple(self.scales)
-
-    def observed_wave_scales(self, seed_scales: tuple[float, ...] = ()) -> tuple[float, ...]:
-        """The scales the env must encode for a seed that observes its own block at ``seed_scales`` (sigma; empty
-        for a plain seed): the composite [rho_j * sigma_k] (`envs.gait.composite_scales`). A vanilla actor queries a
-        grown seed once, at rho = 1, so it needs the seed's own block."""
-        if not seed_scales:
-            return self.wave_scales
-        return composite_scales(self.wave_scales or (1.0,), seed_scales)
-
-    def memory_config(self) -> MemoryConfig | None:
-        """The coefficient memory's config with the variant's resolutions and retrieval; None for variants without
-        one."""
-        if self.variant in ("vanilla", "hardcoded_phase_scaling"):
-            return None
-        return replace(self.memory, **_VARIANT_MEMORY.get(self.variant, {}))
-
-    def to_dict(self) -> dict[str, Any]:
-        """The config as plain data (`from_dict` reads it back)."""
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> GaitSpanActorConfig:
-        """The config `to_dict` wrote (lists back to tuples); a missing field takes its default here."""
-        data = dict(data)
-        memory = dict(data.pop("memory", {}))
-        memory = MemoryConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in memory.items()})
-        data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-        return cls(**data, memory=memory)
+def speed_gated_bound(walk: float | None, run: float | None, g_dyn: torch.Tensor,
+                      action_dim: int) -> torch.Tensor | None:
+    """(N, action_dim) residual bound r(v) = r_walk + (r_run - r_walk) g_dyn(v) in raw action units: r_walk at every
+    speed where ``run`` is None, None (the whole action box) where ``walk`` is None. GaitSpan's residual and the
+    baselines that borrow it (`policies.baselines.ResidualBound`) compute it here."""
+    if walk is None:
+        return None
+    bound = torch.full((g_dyn.shape[0], action_dim), walk, device=g_dyn.device)
+    if run is None:
+        return bound
+    return bound + (run - walk) * g_dyn[:, None]
 
 
 class GaitSpanActor(nn.Module):
@@ -296,19 +237,13 @@ class GaitSpanActor(nn.Module):
                 "g_dyn": self.dynamic_gate(command), "residual_scale": self.residual_bound(command)}
 
     def dynamic_gate(self, command: torch.Tensor) -> torch.Tensor:
-        """(N,) g_dyn of the command the actor sees: sigmoid((|v_xy| - center) / width), as H-SLIP's gate."""
-        speed = torch.linalg.vector_norm(command[..., :2], dim=-1)
-        return torch.sigmoid((speed - self.cfg.gate_center) / self.cfg.gate_width)
+        """(N,) g_dyn of the command the actor sees (`rewards.manager.dynamic_gate`, the one gate of every part)."""
+        return dynamic_gate(command, self.cfg.gate)
 
     def residual_bound(self, command: torch.Tensor) -> torch.Tensor | None:
-        """(N, A) |a_res| bound r(v) in raw units, or None (the whole action box, FastSAC's default)."""
-        cfg = self.cfg
-        if cfg.residual_range is None:
-            return None
-        walk = torch.full((command.shape[0], self.action_dim), cfg.residual_range, device=command.device)
-        if cfg.residual_range_run is None:
-            return walk
-        return walk + (cfg.residual_range_run - cfg.residual_range) * self.dynamic_gate(command)[:, None]
+        """(N, A) |a_res| bound r(v) in raw units (`speed_gated_bound`), or None (the whole action box)."""
+        return speed_gated_bound(self.cfg.residual_range, self.cfg.residual_range_run, self.dynamic_gate(command),
+                                 self.action_dim)
 
     def forward(self, obs_norm: torch.Tensor, obs_raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``(mean, log_std, a_wave)`` of `forward_parts`: FastSAC's composed-actor contract."""

@@ -27,45 +27,15 @@ state-independent logits).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-DEFAULT_SCALES = (1.0, 1.25, 1.5, 2.0)
-DEFAULT_BETA = (1.0, 0.25, 0.10, 0.05)
-RETRIEVALS = ("linear", "softmax", "hard")
+from gaitspan.config.actor import DEFAULT_BETA, DEFAULT_SCALES, RETRIEVALS, MemoryConfig  # noqa: F401 (re-exported)
 
 
 # ------------------------------------------------------------------------------------------- phase waves
-@dataclass
-class MemoryConfig:
-    """The coefficient memory: resolutions, speed range, retrieval within and across resolutions, init."""
-    resolutions: tuple[int, ...] = (2, 4, 8)
-    speed_max: float = 2.2  # m/s: the commanded-speed interval [0, speed_max] the bins cover
-    temperature: float = 0.08  # tau: of the resolution softmax (and of the 'softmax' retrieval, in bin widths)
-    retrieval: str = "linear"  # linear (paper) | softmax | hard (one-hot bin: the hard-partition ablation)
-    resolution_weights: str = "head"  # head: omega_t = softmax(h(s, v) / tau) | constant: learned logits
-    resolution_hidden_dims: tuple[int, ...] = (32,)
-    hidden_dims: tuple[int, ...] = (64,)
-    init: str = "beta"  # beta: alpha ~= beta at start | seed: alpha ~= (1, 0, ..., 0)
-    beta: tuple[float, ...] = DEFAULT_BETA
-    init_output_weight_scale: float = 1e-2  # last layer ~ U(+-scale / sqrt(fan_in)): alpha starts ~ constant
-
-    def __post_init__(self) -> None:
-        if self.retrieval not in RETRIEVALS:
-            raise ValueError(f"unknown memory retrieval {self.retrieval!r} (choose from {', '.join(RETRIEVALS)})")
-        if self.resolution_weights not in ("head", "constant"):
-            raise ValueError(f"unknown resolution_weights {self.resolution_weights!r} (head or constant)")
-        if self.init not in ("beta", "seed", "zero"):
-            raise ValueError(f"unknown memory init {self.init!r} (beta, seed or zero)")
-        if self.temperature < 5e-3:  # keeps exp(-0.25 / tau) (a bin edge) inside float32; hard is the limit
-            raise ValueError(f"memory temperature must be >= 5e-3 (use retrieval='hard'), got {self.temperature}")
-        if not self.resolutions or min(self.resolutions) < 1:
-            raise ValueError(f"memory resolutions must be positive bin counts, got {self.resolutions}")
-
-
 class CoefficientMemory(nn.Module):
     """Multi-resolution bank of coefficient units; `forward(state, command) -> alpha (N, K)`.
 

@@ -38,7 +38,7 @@ from gaitspan.envs.vec_env import REWARD_STATE_KEY, ActorParts
 from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
-from gaitspan.train.grow import grow_env_config, load_seed
+from gaitspan.train.grow import load_seed, rank_env_config
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +89,7 @@ def reference_pairs(cfg: Grow, amp: AMPConfig) -> torch.Tensor:
     path = Path(cfg.out) / REFERENCE_FILE
     if path.is_file():
         return load_plain(path, what="AMP reference")["pairs"]
-    env_cfg = dataclasses.replace(grow_env_config(cfg, ()), num_envs=amp.reference_envs, seed=cfg.seed + 1,
+    env_cfg = dataclasses.replace(rank_env_config(cfg), num_envs=amp.reference_envs, seed=cfg.seed + 1,
                                   commands=CommandConfig.growth(amp.reference_max_speed),
                                   rewards=TaskRewardConfig.walking())
     env = LocomotionEnv(env_cfg)
@@ -200,6 +200,6 @@ def train_amp(cfg: Grow, amp: AMPConfig) -> int:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     reference = reference_pairs(cfg, amp)
-    env_cfg = grow_env_config(cfg, ())  # the task part: the general table with the growth options, no H-SLIP
+    env_cfg = rank_env_config(cfg)  # the task part: the general table with the growth options, no H-SLIP
     env_cfg = dataclasses.replace(env_cfg, rewards=dataclasses.replace(env_cfg.rewards, hslip=None))
     return train_actor(AMPStyleEnv(LocomotionEnv(env_cfg), reference, amp), cfg, "amp")

@@ -7,7 +7,7 @@ GaitSpan ablations: `--preset cpu` trains all with PPO's `OnPolicyRunner`, `--pr
 
 Objectives:
 * scratch, scratch_residual, finetune: the growth objective's env terms, r_task + lambda_H r_H-SLIP over the
-  growth command range (`train.grow.grow_env_config`). The self-anchored terms are not added: they anchor to a
+  growth command range (`Grow.env_config`). The self-anchored terms are not added: they anchor to a
   seed (or to GaitSpan's residual and memory), which scratch has none of; finetune gets the same objective as
   scratch, so the two differ only in where they start (the paper's "direct fine-tuning").
 * multi_experts (after Fu et al. 2021): per band, the walking task table (no H-SLIP) with forward commands in
@@ -26,14 +26,13 @@ import torch
 
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.grow import Grow
-from gaitspan.config.rewards import GateConfig
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.envs.vec_env import ActorParts
 from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.policies.baselines import (
-    FinetuneActor,
     ResidualBound,
+    FinetuneActor,
     ScratchResidualActor,
     ScratchResidualConfig,
     TrainableMLP,
@@ -46,7 +45,7 @@ from gaitspan.policies.seed import FrozenMLP
 from gaitspan.robots import get_robot
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
-from gaitspan.train.grow import grow_env_config, learner, load_seed
+from gaitspan.train.grow import load_seed, rank_env_config, runner_class
 from gaitspan.train.runner_base import RunConfig, write_run_config
 
 log = logging.getLogger(__name__)
@@ -56,7 +55,7 @@ DEFAULT_LOG_STD_INIT = -2.5  # the middle of FastSAC's [-5, 0] log-std range, Ga
 
 def growth_env(cfg: Grow) -> LocomotionEnv:
     """The growth env without GaitWave's phase block: the seed observation layout."""
-    return LocomotionEnv(grow_env_config(cfg, ()))
+    return LocomotionEnv(rank_env_config(cfg))
 
 
 def train_actor(env: LocomotionEnv | EnvWrapper, cfg: Grow, method: str, actor=None, arch: str = "gaussian",
@@ -65,7 +64,7 @@ def train_actor(env: LocomotionEnv | EnvWrapper, cfg: Grow, method: str, actor=N
     if the NaN guard stopped the run."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    agent_cfg, runner_cls = learner(cfg)
+    agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes)
     runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor)
@@ -96,19 +95,15 @@ def train_scratch(cfg: Grow) -> int:
     return train_actor(growth_env(cfg), cfg, "scratch")
 
 
-def command_gate(env: LocomotionEnv) -> dict:
-    """GaitSpan's g_dyn gate on the commanded planar speed, as the observation holds the command."""
-    lin, gate = env.layout.slice("command_lin_vel"), GateConfig()
-    return {"gate_center": gate.center, "gate_width": gate.width,
-            "command_columns": (lin.start, lin.start + 1), "command_scale": env.layout.scale("command_lin_vel")}
-
-
 def scratch_residual_config(cfg: Grow, env: LocomotionEnv, hidden_dims: tuple[int, ...]) -> ScratchResidualConfig:
-    """GaitSpan's residual settings (range, run range, log-std init, g_dyn gate) over a trainable base."""
+    """GaitSpan's residual (`Grow.actor_config`: walking and running bounds, log-std init, g_dyn gate) over a
+    trainable base, its gate on the command columns of ``env``'s observation."""
+    actor, lin = cfg.actor_config(), env.layout.slice("command_lin_vel")
     return ScratchResidualConfig(
         obs_dim=env.num_obs, action_dim=env.num_actions, hidden_dims=tuple(hidden_dims),
-        residual_log_std_init=cfg.residual_log_std_init, residual_range=cfg.residual_range,
-        residual_range_run=cfg.residual_range_run, **command_gate(env),
+        residual_log_std_init=actor.residual_log_std_init, residual_range=actor.residual_range,
+        residual_range_run=actor.residual_range_run, gate_center=actor.gate_center, gate_width=actor.gate_width,
+        command_columns=(lin.start, lin.start + 1), command_scale=env.layout.scale("command_lin_vel"),
     )
 
 
@@ -116,7 +111,7 @@ def train_scratch_residual(cfg: Grow) -> int:
     """The scratch-residual baseline: a trainable base and GaitSpan's bounded residual, no seed; returns the exit
     code."""
     env = growth_env(cfg)
-    arch = scratch_residual_config(cfg, env, learner(cfg)[0].actor_hidden_dims)
+    arch = scratch_residual_config(cfg, env, cfg.learner.actor_hidden_dims)
     actor = ScratchResidualActor(arch, *env.action_bounds)
     return train_actor(env, cfg, "scratch_residual", actor, arch="scratch_residual",
                        arch_config=dataclasses.asdict(arch))
@@ -127,15 +122,15 @@ def finetune_actor(cfg: Grow, env: LocomotionEnv) -> FinetuneActor:
     seed = load_seed(cfg.seed_policy, env)
     if not isinstance(seed.actor, FrozenMLP):
         raise TypeError(f"finetune needs an MLP seed, got {type(seed.actor).__name__}")
-    log_std = DEFAULT_LOG_STD_INIT if cfg.residual_log_std_init is None else cfg.residual_log_std_init
+    log_std = cfg.actor.residual_log_std_init
+    log_std = DEFAULT_LOG_STD_INIT if log_std is None else log_std
     return FinetuneActor(TrainableMLP.from_frozen(seed.actor), log_std, noise_bound(cfg, env))
 
 
 def noise_bound(cfg: Grow, env: LocomotionEnv) -> ResidualBound | None:
-    """GaitSpan's residual bound as finetune's noise scale (None where GaitSpan's residual has no bound)."""
-    if cfg.residual_range is None:
-        return None
-    return ResidualBound(cfg.residual_range, cfg.residual_range_run, **command_gate(env))
+    """GaitSpan's residual bound (`scratch_residual_config`'s) as finetune's noise scale (None where GaitSpan's
+    residual has no bound)."""
+    return scratch_residual_config(cfg, env, ()).residual_bound()
 
 
 def train_finetune(cfg: Grow) -> int:
@@ -173,8 +168,8 @@ class EnergyPenaltyEnv(EnvWrapper):
 def band_env_config(cfg: Grow, band: tuple[float, float]) -> EnvConfig:
     """The growth env with its general table and reward options (relative tracking sigma, faded feet phase, the
     flight-time row) but no H-SLIP, and forward commands in ``band`` (standing only in the first)."""
-    env_cfg = grow_env_config(cfg, ())
-    commands = dataclasses.replace(CommandConfig.growth(cfg.max_speed), lin_vel_x=tuple(band), bias_end=1.0,
+    env_cfg = rank_env_config(cfg)
+    commands = dataclasses.replace(CommandConfig.growth(cfg.env.max_speed), lin_vel_x=tuple(band), bias_end=1.0,
                                    standing_prob=CommandConfig().standing_prob if band[0] <= 0.0 else 0.0)
     return dataclasses.replace(env_cfg, commands=commands, rewards=dataclasses.replace(env_cfg.rewards, hslip=None))
 
@@ -198,10 +193,10 @@ def train_multi_experts(cfg: Grow, bands: tuple[tuple[float, float], ...], energ
                 return INTERRUPTED
             mark_budget(expert.out, steps, seconds)
         payloads.append(load_plain(expert.out / "policy.pt", what="expert policy"))
-    spec = get_robot(cfg.robot)
+    spec = get_robot(cfg.env.robot)
     layout = ObsLayout.for_seed(spec.num_dof, spec.ang_vel_obs_scale, spec.dof_vel_obs_scale)  # the env's
     payload = multi_experts_payload(payloads, bands, layout.slice("command_lin_vel").start,
-                                    layout.scale("command_lin_vel"), cfg.robot)
+                                    layout.scale("command_lin_vel"), cfg.env.robot)
     trains = [p["train"] for p in payloads]
     payload["energy_weight"] = energy_weight
     payload["train"] = {"global_step": sum(t["global_step"] for t in trains),

@@ -20,8 +20,7 @@ import time
 from pathlib import Path
 
 from gaitspan.config.compare import GROW_FLAGS, MULTI_EXPERT_BANDS, SAME_RUN, SEEDLESS, Compare
-from gaitspan.config.grow import Grow
-from gaitspan.config.rewards import AnchorConfig
+from gaitspan.config.grow import PRESETS, Grow, replaced
 from gaitspan.errors import GaitSpanError
 from gaitspan.run_folder import FolderLockedError, folder_lock
 from gaitspan.safe_io import load_plain
@@ -94,18 +93,20 @@ def schedule(cfg: Compare) -> list[tuple[str, int]]:
 
 
 def grow_config(cfg: Compare, method: str, out: Path, repeat: int = 0) -> Grow:
-    """The `gaitspan grow` config of an ablation (the baselines take gaitspan's: same preset, envs, budget,
-    seed policy, terrain and physics), with the repeat's RNG seed."""
-    flags = dict(GROW_FLAGS.get(method, {}))
-    anchor = dataclasses.replace(AnchorConfig(), **flags.pop("anchor", {}))
+    """The `gaitspan grow` config of an ablation (the baselines take gaitspan's): the preset with the comparison's
+    robot, seed policy, budget, envs, terrain and physics, the repeat's RNG seed, then the method's changes
+    (`GROW_FLAGS`)."""
+    base = PRESETS[cfg.preset]
+    env = dataclasses.replace(base.env, robot=cfg.robot, backend=cfg.backend, device=cfg.device, threads=cfg.threads,
+                              terrain=cfg.terrain, envs=base.env.envs if cfg.envs is None else cfg.envs)
+    fastsac = base.fastsac if cfg.actor_warmup_updates is None else dataclasses.replace(
+        base.fastsac, actor_warmup_updates=cfg.actor_warmup_updates)
     # One learner for every method, the preset's (cpu: PPO, the fastest CPU path; paper: FastSAC), or --algo.
-    return Grow(robot=cfg.robot, seed_policy=cfg.seed_policy, seed=repeat_seed(cfg, repeat), preset=cfg.preset,
-                algo=cfg.algo, seconds=cfg.budget_seconds, steps=cfg.steps,
-                envs=cfg.envs, backend=cfg.backend, device=cfg.device, threads=cfg.threads,
-                torch_threads=cfg.torch_threads, terrain=cfg.terrain,
-                actor_warmup_updates=cfg.actor_warmup_updates, anchor=anchor, summary=False, resume=True, out=out,
-                progress=cfg.progress,
-                **flags)
+    grow = dataclasses.replace(base, seed_policy=cfg.seed_policy, seed=repeat_seed(cfg, repeat),
+                               algo=cfg.algo or base.algo, seconds=cfg.budget_seconds, steps=cfg.steps, env=env,
+                               fastsac=fastsac, torch_threads=cfg.torch_threads, summary=False, resume=True, out=out,
+                               progress=cfg.progress)
+    return replaced(grow, GROW_FLAGS.get(method, {}))
 
 
 def training_config(cfg: Compare, method: str, repeat: int = 0) -> Grow:

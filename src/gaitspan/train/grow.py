@@ -3,7 +3,8 @@
 `run_grow(cfg)` builds the growth env (`envs.growth_env.GrowthEnv`: the locomotion env, the seed's waves and the
 whole reward), the composed actor around the seed, the coefficient anchor (`train.objective`) and the learner
 (FastSAC or PPO), trains, and writes the deployable policy. The config is `gaitspan.config.grow.Grow` (light, for
-the CLI).
+the CLI): its parts give the env, actor and learner configs built here (`Grow.env_config`, `Grow.actor_config`,
+`Grow.learner`).
 """
 
 from __future__ import annotations
@@ -15,14 +16,12 @@ from pathlib import Path
 
 import torch
 
-from gaitspan.config.env import CommandConfig, EnvConfig
+from gaitspan.config.env import EnvConfig
 from gaitspan.config.grow import Grow, running_target, summary_speeds
-from gaitspan.config.rewards import GateConfig, HSlipConfig, TaskRewardConfig
 from gaitspan.errors import GaitSpanError
 from gaitspan.envs.growth_env import GrowthEnv
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
-from gaitspan.policies.gaitwave import MemoryConfig
 from gaitspan.policies.grown_seed import GrownSeed, is_grown_policy_file
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
@@ -33,70 +32,23 @@ from gaitspan.train.snapshots import write_snapshot
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Grow", "grow_command", "run_grow", "actor_config", "grow_env_config", "save_policy", "load_seed",
+__all__ = ["Grow", "grow_command", "run_grow", "rank_env_config", "runner_class", "save_policy", "load_seed",
            "observe_seed_scales"]
 
 
-def actor_config(cfg: Grow, residual_hidden_dims: tuple[int, ...]) -> GaitSpanActorConfig:
-    """The composed actor the config asks for (variant, composition, retrieval, residual bounds)."""
-    variant = "vanilla" if cfg.ablation == "hslip_only" else cfg.variant
-    memory = MemoryConfig(speed_max=cfg.max_speed, retrieval=cfg.retrieval, resolution_weights=cfg.resolution_weights,
-                          init="zero" if cfg.composition == "additive" else "beta",
-                          init_output_weight_scale=0.0 if cfg.composition == "additive" else 1e-2)
-    gate = GateConfig()
-    return GaitSpanActorConfig(
-        variant=variant, memory=memory, composition=cfg.composition, residual_hidden_dims=residual_hidden_dims,
-        residual_log_std_init=cfg.residual_log_std_init, residual_range=cfg.residual_range,
-        residual_range_run=cfg.residual_range_run, gate_center=gate.center, gate_width=gate.width,
-    )
+def rank_env_config(cfg: Grow, wave_scales: tuple[float, ...] = ()) -> EnvConfig:
+    """`Grow.env_config` on this rank: its seed offset and its device (`train.distributed`)."""
+    env_cfg = cfg.env_config(wave_scales)
+    return dataclasses.replace(env_cfg, seed=ddp.rank_seed(cfg.seed), device=ddp.local_device(cfg.env.device))
 
 
-def grow_env_config(cfg: Grow, wave_scales: tuple[float, ...]) -> EnvConfig:
-    """The growth env's config for ``cfg`` (a resolved Grow): robot, envs, backend, terrain, growth commands up to
-    max_speed, the task table with H-SLIP at the levels asked for and the preset's reward options, and the
-    wave_phase block for ``wave_scales``; the seed is offset per rank."""
-    hslip = None
-    if cfg.ablation in ("full", "hslip_only"):
-        hslip = HSlipConfig(use_global="global" in cfg.hslip_levels, use_upper="upper" in cfg.hslip_levels,
-                            use_lower="lower" in cfg.hslip_levels)
-    rewards = dataclasses.replace(TaskRewardConfig(), hslip=hslip,
-                                  lin_vel_sigma_speed_ref=cfg.tracking_sigma_speed_ref or 0.0,
-                                  feet_phase_seed_gated=cfg.feet_phase == "walking")
-    env_cfg = EnvConfig(
-        robot=cfg.robot, num_envs=cfg.envs, nthread=cfg.threads, seed=ddp.rank_seed(cfg.seed),
-        backend=cfg.backend, device=ddp.local_device(cfg.device), terrain=cfg.terrain,
-        commands=CommandConfig.growth(cfg.max_speed), rewards=rewards, wave_scales=wave_scales,
-    )
-    env_cfg.randomization.enabled = cfg.randomization
-    return env_cfg
-
-
-def learner(cfg: Grow):
-    """(algo config, runner class) for cfg.algo, with the preset's learning rates."""
-    if cfg.algo == "ppo":
-        from gaitspan.algos.ppo import ppo_preset
+def runner_class(algo: str) -> type:
+    """The runner of a learner: PPO's on-policy runner, FastSAC's off-policy one."""
+    if algo == "ppo":
         from gaitspan.train.onpolicy_runner import OnPolicyRunner
 
-        ppo_cfg = dataclasses.replace(ppo_preset(cfg.preset), noise_reference=cfg.ppo_noise)
-        if cfg.ppo_noise_log_std is not None:
-            ppo_cfg.init_noise_log_std = cfg.ppo_noise_log_std
-        if cfg.ppo_desired_kl is not None:
-            ppo_cfg.desired_kl = cfg.ppo_desired_kl
-        symmetry = cfg.ppo_symmetry or "off"
-        ppo_cfg.symmetry_augmentation = symmetry in ("augment", "both")
-        ppo_cfg.symmetry_loss_coef = 1.0 if symmetry in ("loss", "both") else 0.0
-        return ppo_cfg, OnPolicyRunner
-    from gaitspan.algos.fastsac import fastsac_preset
-
-    agent_cfg = dataclasses.replace(
-        fastsac_preset(cfg.preset), actor_warmup_updates=cfg.actor_warmup_updates, actor_lr=cfg.actor_lr,
-        critic_lr=cfg.critic_lr, alpha_lr=cfg.alpha_lr,
-    )
-    if cfg.batch_size is not None:
-        agent_cfg.batch_size = cfg.batch_size
-    if cfg.updates_per_step is not None:
-        agent_cfg.num_updates_per_step = cfg.updates_per_step
-    return agent_cfg, OffPolicyRunner
+        return OnPolicyRunner
+    return OffPolicyRunner
 
 
 def grow_command(cfg: Grow) -> int:
@@ -108,13 +60,13 @@ def grow_command(cfg: Grow) -> int:
 
 
 def run_grow(cfg: Grow) -> int:
-    """Train with a resolved config (`Grow.resolved`: preset values filled in) and write OUT/policy.pt; returns the
+    """Train with a resolved config (`Grow.resolved`: backend and budget settled) and write OUT/policy.pt; returns the
     exit code: 0, 1 if the NaN guard stopped the run, 130 if it was interrupted (checkpoint and policy saved)."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
-    agent_cfg, runner_cls = learner(cfg)
-    actor_cfg = actor_config(cfg, agent_cfg.actor_hidden_dims)
-    loco = LocomotionEnv(grow_env_config(cfg, actor_cfg.wave_scales))
+    agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
+    actor_cfg = cfg.actor_config()
+    loco = LocomotionEnv(rank_env_config(cfg, actor_cfg.wave_scales))
     seed_path = seed_file(cfg.seed_policy, loco)
     seed = load_seed(seed_path, loco)
     observe_seed_scales(loco, actor_cfg, seed)
@@ -142,7 +94,8 @@ def run_grow(cfg: Grow) -> int:
     if cfg.summary:
         from gaitspan.eval.summary import grow_summary
 
-        print(grow_summary(cfg.robot, path, seed_path, speeds=summary_speeds(cfg.max_speed), threads=max(cfg.threads, 1)))
+        print(grow_summary(cfg.env.robot, path, seed_path, speeds=summary_speeds(cfg.env.max_speed),
+                           threads=max(cfg.env.threads, 1)))
     return 0
 
 
@@ -235,7 +188,7 @@ class Snapshots:
         self.out, self.actor, self.seed_path = cfg.out, actor, seed_path
         self.every_s = 60.0 * cfg.snapshot_minutes
         self.last = time.perf_counter()
-        self.probe = SpeedProbe(cfg.robot, running_target(cfg.max_speed)) if cfg.snapshot_probe else None
+        self.probe = SpeedProbe(cfg.env.robot, running_target(cfg.env.max_speed)) if cfg.snapshot_probe else None
 
     def __call__(self, runner, force: bool = False) -> None:
         if not ddp.is_main() or (self.every_s <= 0 and not force):
