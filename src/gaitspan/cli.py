@@ -505,13 +505,15 @@ def _subcommand(args: list[str]) -> str | None:
 
 
 def grow_preset(args: list[str]) -> str:
-    """The preset ``gaitspan grow ARGS`` names with --preset (cpu without one; an unknown name is tyro's to refuse)."""
+    """The preset ``gaitspan grow ARGS`` names with --preset, the last one as argparse reads it (cpu without one; an
+    unknown name is tyro's to refuse)."""
+    preset = "cpu"
     for i, arg in enumerate(args):
         flag, eq, value = arg.partition("=")
         if flag == "--preset":
             value = value if eq else (args[i + 1] if i + 1 < len(args) else "")
-            return value if value in PRESETS else "cpu"
-    return "cpu"
+            preset = value if value in PRESETS else "cpu"
+    return preset
 
 
 def commands_type(preset: str):
@@ -519,7 +521,7 @@ def commands_type(preset: str):
     overrides that preset and --help shows its values; the others built by their classes."""
     entries = [Annotated[Grow, tyro.conf.subcommand(name, default=PRESETS[preset])] if cls is Grow else
                Annotated[typing.Any, tyro.conf.subcommand(name, constructor=cls)] for name, cls in SUBCOMMANDS.items()]
-    return typing.Union[tuple(entries)]  # noqa: UP007 (a runtime union of Annotated entries)
+    return typing.Union[tuple(entries)]
 
 
 def parse(argv: list[str] | None):

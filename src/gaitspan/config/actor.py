@@ -9,16 +9,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from typing import Any, Literal, get_args
 
 from gaitspan.config.rewards import GateConfig
 from gaitspan.errors import ConfigError
 
+Variant = Literal["gaitspan", "vanilla", "single_scale_16", "global", "hard_partition", "hardcoded_phase_scaling"]
+Composition = Literal["additive", "normalised"]
+Retrieval = Literal["linear", "softmax", "hard"]
+VARIANTS: tuple[str, ...] = get_args(Variant)
+COMPOSITIONS: tuple[str, ...] = get_args(Composition)
+RETRIEVALS: tuple[str, ...] = get_args(Retrieval)
 DEFAULT_SCALES = (1.0, 1.25, 1.5, 2.0)  # rho_k, the phase scales of the seed's waves
 DEFAULT_BETA = (1.0, 0.25, 0.10, 0.05)  # the normalised composition's anchor coefficients
-RETRIEVALS = ("linear", "softmax", "hard")
-VARIANTS = ("gaitspan", "vanilla", "single_scale_16", "global", "hard_partition", "hardcoded_phase_scaling")
-COMPOSITIONS = ("additive", "normalised")
 _VARIANT_MEMORY = {"single_scale_16": dict(resolutions=(16,)), "global": dict(resolutions=(1,)),
                    "hard_partition": dict(resolutions=(8,), retrieval="hard")}
 

@@ -12,6 +12,8 @@ from gaitspan.config.rewards import TaskRewardConfig
 
 @dataclass
 class CommandConfig:
+    """Velocity commands: the box they are sampled from, how often, and the high-speed bias of growth."""
+
     lin_vel_x: tuple[float, float] = (-1.0, 1.0)  # m/s
     lin_vel_y: tuple[float, float] = (-1.0, 1.0)  # m/s
     ang_vel_yaw: tuple[float, float] = (-1.0, 1.0)  # rad/s
@@ -53,6 +55,9 @@ class RandomizationConfig:
 
 @dataclass
 class EnvConfig:
+    """The locomotion env: robot, batch, physics, timing, observation blocks, commands, randomisation, reward and
+    termination (`gaitspan.envs.locomotion.LocomotionEnv`)."""
+
     robot: str = "g1_29dof"
     num_envs: int = 64
     nthread: int = 0  # physics threads; 0 = all cores

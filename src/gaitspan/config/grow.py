@@ -22,7 +22,7 @@ from typing import Annotated, Any, Literal
 
 from tyro.conf import OmitArgPrefixes
 
-from gaitspan.config.actor import GaitSpanActorConfig, MemoryConfig
+from gaitspan.config.actor import Composition, GaitSpanActorConfig, MemoryConfig, Retrieval, Variant
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.learners import FastSACConfig, PPOConfig, fastsac_preset, ppo_preset
 from gaitspan.config.rewards import AnchorConfig, GateConfig, HSlipConfig, TaskRewardConfig
@@ -30,7 +30,6 @@ from gaitspan.config.robots import RobotName
 from gaitspan.errors import ConfigError
 
 PresetName = Literal["cpu", "paper"]
-Variant = Literal["gaitspan", "vanilla", "single_scale_16", "global", "hard_partition", "hardcoded_phase_scaling"]
 HSlipLevel = Literal["global", "upper", "lower"]
 
 # The paper's training iterations per robot (Appendix, "Robot-specific configurations": T1 100K, K1 100K, G1 50K).
@@ -83,9 +82,9 @@ class GrowActor:
     variant: Variant = "gaitspan"
     """Composition: gaitspan (full memory), vanilla (seed + residual), single_scale_16, global, hard_partition,
     hardcoded_phase_scaling (fixed speed schedule of the phase scale, no memory)."""
-    composition: Literal["additive", "normalised"] = "additive"
+    composition: Composition = "additive"
     """Wave composition: additive (seed + signed coefficients, starts as the seed) or normalised (convex blend)."""
-    retrieval: Literal["linear", "softmax", "hard"] = "linear"
+    retrieval: Retrieval = "linear"
     """Within-resolution retrieval: the paper's linear two-neighbour blend, the older softmax, or hard bins."""
     resolution_weights: Literal["head", "constant"] = "head"
     """Across resolutions: a command/state-conditioned softmax head (tau 0.08), or constant learned weights."""

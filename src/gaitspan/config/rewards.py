@@ -56,10 +56,12 @@ class HSlipConfig:
 
     @classmethod
     def single_level(cls) -> HSlipConfig:
+        """The global virtual leg only (the slip1 ablation)."""
         return cls(use_upper=False, use_lower=False)
 
     @classmethod
     def double_level(cls) -> HSlipConfig:
+        """The upper and lower legs (the slip2 ablation)."""
         return cls(use_global=False)
 
 

@@ -288,6 +288,8 @@ def baseline_payload(actor: nn.Module, arch: str, arch_config: Mapping[str, Any]
 
 def multi_experts_payload(experts: Sequence[Mapping[str, Any]], bands: Sequence[Sequence[float]],
                           command_column: int, command_scale: float, robot: str) -> dict:
+    """The 'multi_experts' policy file: each band's 'baseline' payload and the bands, switched by the forward command
+    at ``command_column`` of the raw observation (divided by ``command_scale``)."""
     payload = {"format": MULTI_EXPERTS_FORMAT, "kind": "multi_experts", "experts": [dict(e) for e in experts],
                "bands": [[float(lo), float(hi)] for lo, hi in bands], "command_column": int(command_column),
                "command_scale": float(command_scale), "robot": robot}

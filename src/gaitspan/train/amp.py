@@ -47,6 +47,8 @@ REFERENCE_FILE = "amp_reference.pt"
 
 @dataclass
 class AMPConfig:
+    """AMP's style reward, motion data and discriminator."""
+
     style_weight: float = 2.0  # per second; the tracking term's is 3.0
     reference_seconds: float = 20.0  # seed rollouts recorded as motion data (not counted in the budget)
     reference_envs: int = 16
@@ -123,10 +125,12 @@ class AMPStyleEnv(EnvWrapper):
         self.last: torch.Tensor | None = None  # f(s) of the step before; unknown right after a reset
 
     def discriminate(self, pairs: torch.Tensor) -> torch.Tensor:
+        """(M,) D of (M, 2F) state pairs, normalised with the reference statistics."""
         return self.disc((pairs - self.mean) / self.std).squeeze(-1)
 
     @torch.no_grad()
     def style_reward(self, pairs: torch.Tensor) -> torch.Tensor:
+        """(M,) max(0, 1 - (D - 1)^2 / 4) of (M, 2F) state pairs: 1 where D takes them for reference motion."""
         return (1.0 - 0.25 * (self.discriminate(pairs) - 1.0).square()).clamp(min=0.0)
 
     def _store(self, pairs: torch.Tensor) -> None:

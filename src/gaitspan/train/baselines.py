@@ -31,8 +31,8 @@ from gaitspan.envs.observations import ObsLayout
 from gaitspan.envs.vec_env import ActorParts
 from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.policies.baselines import (
-    ResidualBound,
     FinetuneActor,
+    ResidualBound,
     ScratchResidualActor,
     ScratchResidualConfig,
     TrainableMLP,

@@ -1,0 +1,85 @@
+"""`gaitspan grow`'s nested config: the older flat learner flags parse to what their nested spellings do, a config
+no run can use is one line and exit code 2 at parse time, presets are whole (frozen) instances, and the env, the
+actor and the baselines share one g_dyn gate (the resolved configs themselves: tests/train/test_resolved_configs.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from gaitspan import cli
+from gaitspan.config.grow import PRESETS, Grow, current_flags, replaced
+from gaitspan.config.rewards import GateConfig
+
+
+def grow(*args: str) -> Grow:
+    """What `gaitspan grow ARGS` parses to."""
+    return cli.parse(["grow", *args])
+
+
+@pytest.mark.parametrize("old, new", [
+    (["--actor-lr", "5e-05", "--critic-lr", "1e-4"], ["--fastsac.actor-lr", "5e-05", "--fastsac.critic-lr", "1e-4"]),
+    (["--alpha-lr=2e-4", "--batch-size", "512"], ["--fastsac.alpha-lr", "2e-4", "--fastsac.batch-size", "512"]),
+    (["--updates-per-step", "4", "--actor-warmup-updates", "7"],
+     ["--fastsac.num-updates-per-step", "4", "--fastsac.actor-warmup-updates", "7"]),
+    (["--ppo-noise", "absolute", "--ppo-noise-log-std", "-1", "--ppo-desired-kl", "0.02"],
+     ["--ppo.noise-reference", "absolute", "--ppo.init-noise-log-std", "-1", "--ppo.desired-kl", "0.02"]),
+    (["--ppo-symmetry", "augment"], ["--ppo.symmetry-augmentation"]),
+    (["--ppo-symmetry", "loss"], ["--ppo.symmetry-loss-coef", "1.0"]),
+    (["--ppo-symmetry", "both"], ["--ppo.symmetry-augmentation", "--ppo.symmetry-loss-coef", "1.0"]),
+    (["--preset", "paper", "--ppo-symmetry", "off", "--batch-size", "None", "--algo", "None"], ["--preset", "paper"]),
+])
+def test_old_flags_parse_as_their_nested_spelling(old, new):
+    assert grow(*old) == grow(*new)
+    if "None" not in old:
+        assert grow(*old) != grow()  # the old flag still does something
+
+
+def test_other_arguments_pass_through_untouched():
+    args = ["--robot", "t1_29dof", "--envs", "8", "--out", "runs/x", "--anchor.seed-anchor", "0", "--no-summary"]
+    assert current_flags(args) == args
+    # an old flag without its value is left for tyro to refuse, as any flag without one
+    assert current_flags(["--seed-policy", "x.onnx", "--ppo-noise"]) == ["--seed-policy", "x.onnx", "--ppo-noise"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--residual-range", "-1"], "error: --residual-range must be positive (or None: the whole box), got -1.0"),
+    (["--preset", "paper", "--residual-range-run", "2"], "error: --residual-range-run needs a walking bound"),
+    (["--hslip-levels"], "error: --hslip-levels needs at least one of global, upper, lower"),
+    (["--ppo-symmetry", "sideways"], "error: --ppo-symmetry 'sideways': choose one of off, augment, loss, both"),
+    (["--ppo.schedule", "cosine"], "error: invalid choice 'cosine' for argument '--ppo.schedule'"),
+])
+def test_a_config_no_run_can_use_is_one_line_at_parse_time(args, message, tmp_path, run_gaitspan):
+    done = run_gaitspan("grow", *args, "--out", str(tmp_path / "g"), cwd=tmp_path)
+    err = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(err) == 1 and err[0].startswith(message), done.stderr
+    assert "__tyro" not in err[0] and "Error parsing" not in err[0] and not (tmp_path / "g").exists()
+
+
+def test_presets_are_whole_frozen_instances():
+    assert PRESETS["cpu"] == Grow() and PRESETS["paper"].preset == "paper"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PRESETS["cpu"].env.envs = 8  # a run's change cannot leak into the preset
+    t1 = replaced(PRESETS["paper"], {"env": {"robot": "t1_29dof"}, "seed": 3})
+    assert (t1.env.robot, t1.env.envs, t1.seed, PRESETS["paper"].env.robot) == ("t1_29dof", 4096, 3, "g1_29dof")
+    assert t1 == grow("--preset", "paper", "--robot", "t1_29dof", "--seed", "3")
+
+
+def test_one_gate_for_the_reward_the_actor_and_the_baselines():
+    from gaitspan.policies.baselines import ResidualBound
+    from gaitspan.policies.gaitspan_actor import speed_gated_bound
+    from gaitspan.rewards.manager import dynamic_gate
+
+    cfg = Grow()
+    actor, rewards = cfg.actor_config(), cfg.env_config().rewards
+    assert actor.gate == rewards.gate == GateConfig()
+    command = torch.tensor([[0.5, 0.0, 0.0], [1.1, 0.0, 0.0], [1.5, 0.4, 0.0]])
+    g = dynamic_gate(command, actor.gate)
+    assert torch.allclose(g[1], torch.tensor(0.5)) and g[0] < 0.01 and g[2] > 0.98
+    bound = ResidualBound(actor.residual_range, actor.residual_range_run, command_columns=(0, 1), command_scale=2.0)
+    expected = speed_gated_bound(0.5, 1.5, g, 3)
+    torch.testing.assert_close(bound(2.0 * command[:, :2], 3), expected)  # the command read from scaled columns
+    torch.testing.assert_close(expected[:, 0], 0.5 + 1.0 * g)
+    assert speed_gated_bound(None, 1.5, g, 3) is None and torch.all(speed_gated_bound(0.5, None, g, 3) == 0.5)
