@@ -349,11 +349,11 @@ def test_compare_options_reach_every_run_of_every_repeat(tmp_path, monkeypatch):
     for name, (trainer, grow) in received.items():
         repeat = 1 if name.endswith("_r1") else 0
         assert grow.out == out / name, name
-        assert (grow.seed_policy, grow.terrain, grow.backend, grow.device, grow.seed, grow.steps) == (
+        assert (grow.seed_policy, grow.env.terrain, grow.env.backend, grow.env.device, grow.seed, grow.steps) == (
             seed, "mixed", "warp", "cuda:1", 5 + repeat, 24), name
     assert received["finetune"][0] == "train_finetune" and received["amp_r1"][0] == "train_amp"
     assert received["multi_experts_r1"][0] == "train_multi_experts" and received["scratch"][1].algo == "ppo"
-    assert received["vanilla"][0] == "grow" and received["vanilla"][1].variant == "vanilla"
+    assert received["vanilla"][0] == "grow" and received["vanilla"][1].actor.variant == "vanilla"
 
     received.clear()  # a second call: each finished run is skipped on its own, the one that was busy trains now
     second = {(m, k): train_method(cfg, m, k)["status"] for m, k in plan}
