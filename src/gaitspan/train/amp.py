@@ -38,7 +38,7 @@ from gaitspan.envs.vec_env import REWARD_STATE_KEY, ActorParts
 from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.safe_io import load_plain
 from gaitspan.train.checkpoint import save_checkpoint
-from gaitspan.train.grow import grow_env_config, load_seed
+from gaitspan.train.grow import load_seed, rank_env_config
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +47,8 @@ REFERENCE_FILE = "amp_reference.pt"
 
 @dataclass
 class AMPConfig:
+    """AMP's style reward, motion data and discriminator."""
+
     style_weight: float = 2.0  # per second; the tracking term's is 3.0
     reference_seconds: float = 20.0  # seed rollouts recorded as motion data (not counted in the budget)
     reference_envs: int = 16
@@ -89,7 +91,7 @@ def reference_pairs(cfg: Grow, amp: AMPConfig) -> torch.Tensor:
     path = Path(cfg.out) / REFERENCE_FILE
     if path.is_file():
         return load_plain(path, what="AMP reference")["pairs"]
-    env_cfg = dataclasses.replace(grow_env_config(cfg, ()), num_envs=amp.reference_envs, seed=cfg.seed + 1,
+    env_cfg = dataclasses.replace(rank_env_config(cfg), num_envs=amp.reference_envs, seed=cfg.seed + 1,
                                   commands=CommandConfig.growth(amp.reference_max_speed),
                                   rewards=TaskRewardConfig.walking())
     env = LocomotionEnv(env_cfg)
@@ -123,10 +125,12 @@ class AMPStyleEnv(EnvWrapper):
         self.last: torch.Tensor | None = None  # f(s) of the step before; unknown right after a reset
 
     def discriminate(self, pairs: torch.Tensor) -> torch.Tensor:
+        """(M,) D of (M, 2F) state pairs, normalised with the reference statistics."""
         return self.disc((pairs - self.mean) / self.std).squeeze(-1)
 
     @torch.no_grad()
     def style_reward(self, pairs: torch.Tensor) -> torch.Tensor:
+        """(M,) max(0, 1 - (D - 1)^2 / 4) of (M, 2F) state pairs: 1 where D takes them for reference motion."""
         return (1.0 - 0.25 * (self.discriminate(pairs) - 1.0).square()).clamp(min=0.0)
 
     def _store(self, pairs: torch.Tensor) -> None:
@@ -200,6 +204,6 @@ def train_amp(cfg: Grow, amp: AMPConfig) -> int:
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     reference = reference_pairs(cfg, amp)
-    env_cfg = grow_env_config(cfg, ())  # the task part: the general table with the growth options, no H-SLIP
+    env_cfg = rank_env_config(cfg)  # the task part: the general table with the growth options, no H-SLIP
     env_cfg = dataclasses.replace(env_cfg, rewards=dataclasses.replace(env_cfg.rewards, hslip=None))
     return train_actor(AMPStyleEnv(LocomotionEnv(env_cfg), reference, amp), cfg, "amp")
