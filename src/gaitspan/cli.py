@@ -393,7 +393,7 @@ def _policy_paths(value) -> list[Path]:
 def check_options(cmd) -> None:
     """Raise UsageError for the first value no run can use: counts <= 0, non-positive durations, a rollout no
     longer than its warm-up, a missing input file (BackendUnavailableError: a backend not installed here)."""
-    opts = options(cmd.resolved() if hasattr(cmd, "resolved") else cmd)  # preset / profile values filled in
+    opts = options(cmd.resolved() if isinstance(cmd, (Grow, Report)) else cmd)  # --preset / --quick values filled in
     for flag, value in opts.items():
         key = flag.rsplit(".", 1)[-1].removeprefix("--")
         if value is None or isinstance(value, bool):

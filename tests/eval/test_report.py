@@ -162,7 +162,7 @@ def test_low_friction_and_pushes_hold_with_randomization_on_or_off():
 class WithCoefficients(torch.nn.Module):
     """The released seed plus a GaitSpan-like coefficient field, to exercise the heatmap section."""
 
-    rhythm_scales = (1.0, 1.25, 1.5, 2.0)  # heatmap labels only: its observation is the seed's
+    coefficient_scales = (1.0, 1.25, 1.5, 2.0)  # heatmap labels only: its observation is the seed's
 
     def __init__(self, seed):
         super().__init__()

@@ -72,6 +72,7 @@ class MirroredEnv(Protocol):
     def mirror_actions(self, actions: torch.Tensor) -> torch.Tensor: ...
 
 
+@runtime_checkable
 class CheckpointedEnv(Protocol):
     """Env state a resumed run needs (LocomotionEnv: curriculum progress and its generator; a reward wrapper adds
     its own reward state, e.g. the growth env's SA prototypes, under ``REWARD_STATE_KEY``)."""
@@ -81,6 +82,7 @@ class CheckpointedEnv(Protocol):
     def load_state_dict(self, state: dict) -> None: ...
 
 
+@runtime_checkable
 class CurriculumEnv(Protocol):
     """Reads the share of the training budget done, in [0, 1] (LocomotionEnv: the command bias ramp)."""
 

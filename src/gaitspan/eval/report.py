@@ -40,7 +40,6 @@ if TYPE_CHECKING:
     import torch
 
 SPEED_FIGURES = ("tracking_error", "mean_flight_time", "mean_power", "mean_forward_velocity", "fall_rate")
-WAVE_SCALE_ATTRS = ("coefficient_scales", "wave_scales", "scales", "rhythm_scales")  # where a policy keeps rho_k
 
 
 # ----------------------------------------------------------------------------- running
@@ -169,6 +168,11 @@ def plot_ramp_velocity(ramp: RampResult, out_path: Path, title: str | None = Non
 class CoefficientPolicy(Protocol):
     """A policy with GaitWave coefficients to draw (GaitSpanPolicy)."""
 
+    @property
+    def coefficient_scales(self) -> tuple[float, ...]:
+        """rho_k of the K waves, the labels of the coefficient field's columns."""
+        ...
+
     def coefficient_field(self, speeds: torch.Tensor) -> torch.Tensor:
         """(S, K) weight of each wave at each commanded forward speed (S,)."""
         ...
@@ -182,9 +186,7 @@ def _coefficients(policy, speeds: np.ndarray):
 
     with torch.no_grad():
         alpha = as_numpy(policy.coefficient_field(torch.as_tensor(speeds, dtype=torch.float32))).astype(float)
-    scales = next((getattr(policy, a) for a in WAVE_SCALE_ATTRS if hasattr(policy, a)), None)
-    scales = np.arange(alpha.shape[1]) if scales is None else np.asarray(scales, dtype=float).ravel()
-    return alpha, scales
+    return alpha, np.asarray(policy.coefficient_scales, dtype=float).ravel()
 
 
 def make_figures(results: dict, cfg: ReportConfig, fig_dir: Path) -> dict[str, list[tuple[str, Path]]]:

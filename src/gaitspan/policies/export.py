@@ -108,7 +108,7 @@ def _observation_layout(policy: torch.nn.Module) -> ObsLayout:
     return policy.layout
 
 
-def deployment_metadata(policy: torch.nn.Module, spec: RobotSpec, env: dict[str, Any], env_source: str
+def deployment_metadata(policy: SeedPolicy | GaitSpanPolicy, spec: RobotSpec, env: dict[str, Any], env_source: str
                         ) -> dict[str, Any]:
     """The recipe keys (see the module docstring) for `policy` on `spec`, trained in `env` (EnvConfig fields)."""
     layout = _observation_layout(policy)
@@ -144,8 +144,8 @@ def deployment_metadata(policy: torch.nn.Module, spec: RobotSpec, env: dict[str,
         "phase": "wrap(2 * pi * scale * cycles + offsets), cycles and offsets of gait_clock",
         "standing": "pi for both feet while gait_clock is standing",
     }
-    # grown and baseline policies clip into a box in the graph; a seed's bounds are its own output affine
-    low, high = getattr(policy, "action_low", None), getattr(policy, "action_high", None)
+    # a grown policy clips into a box in the graph; a seed's bounds are its own output affine
+    low, high = (policy.action_low, policy.action_high) if isinstance(policy, GaitSpanPolicy) else (None, None)
     action_map = {
         "target": "default_pose + action_scale * clip(action, -clip, clip)",
         "clip": ACTION_CLIP,

@@ -101,7 +101,7 @@ class GaitSpanActor(nn.Module):
         self.layout = layout = layout if layout is not None else seed.layout
         # sigma_k: the scales whose wave_phase block the seed itself reads after its layout (none for a plain seed,
         # a grown seed's own); the seed's width says the same, so a mismatch is an error, not a guess.
-        self.seed_scales = tuple(float(s) for s in getattr(seed, "wave_scales", ()))
+        self.seed_scales = tuple(float(s) for s in seed.wave_scales)
         seed_width = layout.dim + WAVE_PHASE_PER_SCALE * len(self.seed_scales)
         if seed_width != seed.obs_dim:
             raise ObservationSizeError(f"seed layout has width {layout.dim} and the seed's own wave_phase block "
@@ -393,7 +393,7 @@ def gaitspan_payload(
                    "high": torch.as_tensor(bounds[1]).detach().cpu().float()},
     }
     seed = actor.seed
-    if getattr(seed, "payload", None) is not None:  # a grown seed (policies.grown_seed.GrownSeed)
+    if seed.payload is not None:  # a grown seed (policies.grown_seed.GrownSeed)
         payload["seed_gaitspan"], payload["seed_source"] = seed.payload, seed.metadata.source
     elif seed_file is not None and Path(seed_file).suffix == ".onnx":
         payload["seed_onnx"], payload["seed_source"] = Path(seed_file).read_bytes(), Path(seed_file).name

@@ -62,8 +62,8 @@ def lineage_entry(kind: str, source: str, sha256: str | None, robot: str | None,
 def seed_lineage(seed, robot: str | None) -> list[dict[str, Any]]:
     """The lineage a policy grown from ``seed`` records: a grown seed's own (its ancestors, then itself), or one
     entry for a walking seed (robot: the one its metadata names, else ``robot``, the one it was grown on)."""
-    if getattr(seed, "lineage", None) is not None:
+    if seed.lineage is not None:
         return [dict(entry) for entry in seed.lineage]
     meta = seed.metadata
-    return [lineage_entry("seed", meta.source, getattr(seed, "sha256", None), meta.extra.get("robot") or robot,
+    return [lineage_entry("seed", meta.source, seed.sha256, meta.extra.get("robot") or robot,
                           meta.command_ranges)]

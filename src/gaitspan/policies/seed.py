@@ -214,8 +214,11 @@ def _freeze(module: nn.Module) -> None:
 class SeedPolicy(nn.Module):
     """Frozen seed actor: forward(obs (..., obs_dim)) -> raw action (..., action_dim)."""
 
+    # What both seed kinds declare (`policies.grown_seed.GrownSeed` has its own values), read as plain attributes:
     wave_scales: tuple[float, ...] = ()  # observes its own layout only, no GaitWave phase block (as the baselines)
     sha256: str | None = None  # of the file it was loaded from (a grown policy's lineage names its seed by it)
+    lineage: list[dict[str, Any]] | None = None  # a walking seed records none (`policies.lineage.seed_lineage`)
+    payload: Mapping[str, Any] | None = None  # a grown seed's plain data, embedded as is into the next stage's file
 
     def __init__(self, actor: nn.Module, metadata: SeedMetadata, layout: ObsLayout | None = None) -> None:
         super().__init__()

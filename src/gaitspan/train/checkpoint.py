@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gaitspan.envs.vec_env import REWARD_STATE_KEY
+from gaitspan.envs.vec_env import REWARD_STATE_KEY, CheckpointedEnv
 from gaitspan.errors import GaitSpanError
 from gaitspan.safe_io import UnreadableFileError, load_plain
 from gaitspan.safe_io import save_plain as save_checkpoint  # the atomic plain-data writer, under its training name
@@ -157,7 +157,7 @@ class RunCheckpoints:
             "wall_seconds": self.run_seconds(), "rng": rng_state(),
             "agent_cfg": plain_config(self.agent_cfg), "run_cfg": plain_config(self.run_cfg),
         }
-        if hasattr(self.env, "state_dict"):  # optional (`envs.vec_env.CheckpointedEnv`): a toy env may keep none
+        if isinstance(self.env, CheckpointedEnv):  # optional: a toy env may keep none
             state["env"] = self.env.state_dict()
         return state
 
@@ -192,7 +192,7 @@ class RunCheckpoints:
             self.global_step = int(state["global_step"])
             self.wall_seconds = float(state.get("wall_seconds", 0.0))
             env_state = checkpoint_env_state(state)
-            if env_state is not None and hasattr(self.env, "load_state_dict"):
+            if env_state is not None and isinstance(self.env, CheckpointedEnv):
                 self.env.load_state_dict(env_state)
             set_rng_state(state["rng"])
             self._load_extra_checkpoint_state(state)

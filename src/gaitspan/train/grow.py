@@ -140,7 +140,7 @@ def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy | GrownSeed:
 def observe_seed_scales(env: LocomotionEnv, actor_cfg: GaitSpanActorConfig, seed: SeedPolicy | GrownSeed) -> None:
     """Give ``env`` the wave_phase block the actor needs over ``seed``: for a grown seed the composite scales
     rho_j * sigma_k (`GaitSpanActorConfig.observed_wave_scales`); a plain seed's are the config's, left as built."""
-    scales = actor_cfg.observed_wave_scales(tuple(getattr(seed, "wave_scales", ())))
+    scales = actor_cfg.observed_wave_scales(tuple(seed.wave_scales))
     if scales != tuple(env.cfg.wave_scales):
         env.set_wave_scales(scales)
 

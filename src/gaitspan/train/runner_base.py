@@ -24,7 +24,7 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
-from gaitspan.envs.vec_env import ActorParts
+from gaitspan.envs.vec_env import ActorParts, CurriculumEnv
 from gaitspan.train import distributed as ddp
 from gaitspan.train.checkpoint import NAN_CHECKPOINT_NAME, RunCheckpoints
 
@@ -234,7 +234,7 @@ class RunnerBase(RunClock, RunCheckpoints):
 
     def _report_progress(self, elapsed: float) -> None:
         """Tell a curriculum env how far training is, ``elapsed`` seconds into this call."""
-        if hasattr(self.env, "set_training_progress"):
+        if isinstance(self.env, CurriculumEnv):
             self.env.set_training_progress(self.training_progress(elapsed))
 
     def _step_env(self, run: _LoopState, actions: torch.Tensor, parts: ActorParts | None):
