@@ -210,8 +210,8 @@ def _flat_feet(spec):
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_DOF))
 def test_stands_under_stiff_pd_for_five_seconds(name):
-    """Fixed targets cannot balance at the seeds' gains (2 * kp_ankle < m g h_com on every robot: the policy
-    balances), so this checks the assembled model with the pitch/roll joints' kp x 8 (yaw joints keep theirs:
+    """Fixed targets cannot balance at the seeds' gains (2 * kp_ankle < m g h_com on every robot but K1, whose
+    walking gains just exceed it, and there the knees and hips still give: the policy balances), so this checks the assembled model with the pitch/roll joints' kp x 8 (yaw joints keep theirs:
     they carry no weight and 8x chatters at 5 ms) and flat soles. Also checks the foot sensors: both feet
     report contact and together carry the weight."""
     spec, model = ROBOTS[name], copy.deepcopy(_model(name))
@@ -234,6 +234,38 @@ def test_stands_under_stiff_pd_for_five_seconds(name):
     data.qpos[2] += 0.5  # lifted clear of the floor: no contact
     mujoco.mj_forward(model, data)
     assert data.sensor("left_foot_contact").data[0] == 0 and data.sensor("right_foot_contact").data[0] == 0
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED_DOF))
+def test_explicit_pd_damping_is_stable_at_the_rl_timestep(name):
+    """Euler integrates the actuators' -kd qdot explicitly: a joint whose kd dt / M_jj (M_jj its diagonal inertia,
+    armature included, at the home pose) reaches 2 oscillates with a growing amplitude. The RL builds' armature
+    keeps every joint well below (K1's elbows at kd = 2 would be 1.8 with the shoulders' 0.005)."""
+    spec, model = ROBOTS[name], _model(name)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    inertia = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, inertia)
+    diagonal = inertia[joint_dof_indices(model, spec), joint_dof_indices(model, spec)]
+    assert (np.array(spec.kd) * model.opt.timestep / diagonal).max() < 1.5
+
+
+def test_k1_holds_its_walking_pose_longer_than_a_zero_action_fall():
+    """Issue #21: under Booster's walking gains and pose the K1 stands 2.6 s on PD alone once released from a
+    supported start (the former K1_CFG gains and T1 leg pose: 1.1 s, about every robot's zero-action fall)."""
+    spec, model = ROBOTS["k1_22dof"], _model("k1_22dof")
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.qpos[2] = 0.547  # the feet just touch the floor (notes/probes/k1_pd_hold.py)
+    pinned = data.qpos[:7].copy()
+    for _ in range(int(1.0 / model.opt.timestep)):  # supported: the root held while the PD settles
+        data.qpos[:7], data.qvel[:6] = pinned, 0.0
+        mujoco.mj_step(model, data)
+    root = model.body(spec.root_body).id
+    for step in range(int(2.0 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+        assert data.xmat[root][8] > 0.5, f"tilted past 60 deg {step * model.opt.timestep:.2f} s after release"
 
 
 def test_reduced_models_drop_locked_joints_and_g1_23_collides_like_holosoma():

@@ -8,6 +8,13 @@ from typing import Literal
 
 from gaitspan.config.robots import RobotName
 
+# The walking objective's action-rate row charges i.i.d. exploration noise |w| * 2 * sum_j sigma_j^2 per second.
+# At PPO's grow default (log sigma/s = -2) that is 1.6-2.2 /s on K1, so a robot that stands still under a walking
+# command earns <= 0 per second (-0.5 /s at the first iteration) and falling costs PPO nothing; the seed learned
+# to stand at command 0 and fell within 0.8 s of any other (notes/probes/k1_reward_rates.py). Half the sigma,
+# a quarter of that cost: +1.8 /s.
+SEED_PPO_INIT_NOISE_LOG_STD = -2.7
+
 
 @dataclass
 class TrainSeed:
@@ -18,7 +25,8 @@ class TrainSeed:
     preset: Literal["cpu", "paper"] = "cpu"
     """Learner hyper-parameters: cpu (sized for a few CPU cores) or paper (the paper's, for a GPU)."""
     algo: Literal["fastsac", "ppo"] = "fastsac"
-    """Learner: FastSAC (off-policy, the released seeds' learner) or PPO (rsl_rl's defaults, cpu-sized networks).
+    """Learner: FastSAC (off-policy, the released seeds' learner) or PPO (rsl_rl's defaults, cpu-sized networks, the
+    smaller initial noise of --ppo-init-noise-log-std).
     Both export the same seed interface."""
     seconds: float | None = 600.0
     """Wall-clock budget [s] of the run, resumes included (None: no time limit)."""
@@ -38,6 +46,10 @@ class TrainSeed:
     """RNG seed of the envs, networks and replay sampling."""
     randomization: bool = True
     """Domain randomisation (masses, friction, gains, delays, pushes)."""
+    ppo_init_noise_log_std: float = SEED_PPO_INIT_NOISE_LOG_STD
+    """PPO only: log(sigma / s) of the initial exploration noise, s the half-width of each joint's action box
+    (up to 4 raw units = 1 rad). -2.7 is sigma = 0.067 s; grow's -2 (0.135 s) costs a standing K1 1.6-2.2
+    reward/s in the action-rate row under a walking command, more than alive and tracking pay it (issue #21)."""
     terrain: Literal["flat", "rough"] = "flat"
     """Training ground."""
     progress: bool = True

@@ -305,21 +305,26 @@ K1_JOINTS = (
     "Left_Hip_Pitch", "Left_Hip_Roll", "Left_Hip_Yaw", "Left_Knee_Pitch", "Left_Ankle_Pitch", "Left_Ankle_Roll",
     "Right_Hip_Pitch", "Right_Hip_Roll", "Right_Hip_Yaw", "Right_Knee_Pitch", "Right_Ankle_Pitch", "Right_Ankle_Roll",
 )  # fmt: skip
-# Booster's K1 gains: booster_deploy's RobotCfg K1_CFG (joint_stiffness / joint_damping) and Booster's Isaac Lab
-# K1 actuator config (booster_train style: legs 80/2, "feet" 30/2, arms and head 4/1) agree.
-_K1_LEG_KP, _K1_LEG_KD = (80.0, 80.0, 80.0, 80.0, 30.0, 30.0), (2.0,) * 6
-K1_KP = (*(4.0,) * 10, *_K1_LEG_KP, *_K1_LEG_KP)
-K1_KD = (*(1.0,) * 10, *_K1_LEG_KD, *_K1_LEG_KD)
-# Bent-knee stance of Booster's K1 training init state (arms down: shoulder roll -/+1.3).
-_K1_LEG_POSE = (-0.2, 0.0, 0.0, 0.4, -0.25, 0.0)
-K1_DEFAULT = (0.0, 0.0, 0.0, -1.3, 0.0, 0.0, 0.0, 1.3, 0.0, 0.0, *_K1_LEG_POSE, *_K1_LEG_POSE)
+# Booster's K1 walking configuration: booster_deploy tasks/locomotion/locomotion.py, K1WalkControllerCfg (the gains
+# and default pose Booster's own K1 walking policy runs with; its RobotCfg K1_CFG base, 80/30 legs and 4/1 arms with
+# straight legs, is the generic robot entry that the walk task overrides). Legs 100/2, ankles 50/1, arms 20/2,
+# head 4/1; bent-knee stance hips -0.15, knees 0.3, ankles -0.15, arms at the sides (shoulder pitch 0.2, roll
+# -/+1.25, elbow yaw -/+0.5). Issue #21: with the former 80/30 gains and the T1's leg pose (-0.2, 0.4, -0.25) the
+# PD hold fell in 1.1 s and the PPO seed stalled; with these 2 kp_ankle = 100 N m/rad > m g h_com ~ 87 and the
+# hold lasts 2.6 s (notes/probes/k1_pd_hold.py).
+_K1_LEG_KP, _K1_LEG_KD = (100.0, 100.0, 100.0, 100.0, 50.0, 50.0), (2.0, 2.0, 2.0, 2.0, 1.0, 1.0)
+K1_KP = (4.0, 4.0, *(20.0,) * 8, *_K1_LEG_KP, *_K1_LEG_KP)
+K1_KD = (1.0, 1.0, *(2.0,) * 8, *_K1_LEG_KD, *_K1_LEG_KD)
+_K1_LEG_POSE = (-0.15, 0.0, 0.0, 0.3, -0.15, 0.0)
+K1_DEFAULT = (0.0, 0.0, 0.2, -1.25, 0.0, -0.5, 0.2, 1.25, 0.0, 0.5, *_K1_LEG_POSE, *_K1_LEG_POSE)
 _K1_LEG_TAU = (30.0, 35.0, 20.0, 40.0, 20.0, 20.0)  # motor forcerange of K1_22dof.xml
 K1_TORQUE = (6.0, 6.0, *(14.0,) * 8, *_K1_LEG_TAU, *_K1_LEG_TAU)
 # K1_22dof.xml runs at 1 ms; at the RL model's 5 ms its head/arm armature (0.002 / 0.001) makes explicit PD
-# with kd = 1 unstable (elbow pitch kd*dt/M = 3.4). The RL build raises those to 0.005 (kd*dt/M <= 0.9);
-# the leg armature is the model's own.
+# unstable (kd*dt/M > 2). The RL build raises the head and shoulders to 0.005 and the elbows, whose links are the
+# lightest, to 0.01 (kd = 2: kd*dt/M <= 0.95 on every joint); the leg armature is the model's own.
+_K1_ARM_ARMATURE = (0.005, 0.005, 0.01, 0.01)  # shoulder pitch, shoulder roll, elbow pitch, elbow yaw
 _K1_LEG_ARMATURE = (0.0478125, 0.0339552, 0.0282528, 0.095625, 0.0565, 0.0565)
-K1_ARMATURE = (*(0.005,) * 10, *_K1_LEG_ARMATURE, *_K1_LEG_ARMATURE)
+K1_ARMATURE = (0.005, 0.005, *_K1_ARM_ARMATURE, *_K1_ARM_ARMATURE, *_K1_LEG_ARMATURE, *_K1_LEG_ARMATURE)
 
 k1_22dof = RobotSpec(
     name="k1_22dof",
@@ -342,8 +347,8 @@ k1_22dof = RobotSpec(
     close_feet_threshold=0.15,
     spawn_height=0.57,
     gains_source=(
-        "Booster's published K1 gains (booster_deploy K1_CFG = Booster's Isaac Lab K1 actuators: hips/knees"
-        " 80/2, ankles 30/2, head+arms 4/1); no K1 seed exists"
+        "Booster's K1 walking config (booster_deploy K1WalkControllerCfg: hips/knees 100/2, ankles 50/1,"
+        " arms 20/2, head 4/1, and its default pose); no K1 seed exists"
     ),
     ang_vel_obs_scale=1.0,  # no K1 seed: Booster/T1 convention
     dof_vel_obs_scale=0.1,

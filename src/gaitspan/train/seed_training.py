@@ -40,7 +40,8 @@ def train_seed(cfg: TrainSeed) -> int:
         from gaitspan.algos.ppo import ppo_preset
         from gaitspan.train.onpolicy_runner import OnPolicyRunner
 
-        runner = OnPolicyRunner(env, ppo_preset(cfg.preset), run_cfg, cfg.out)
+        ppo_cfg = dataclasses.replace(ppo_preset(cfg.preset), init_noise_log_std=cfg.ppo_init_noise_log_std)
+        runner = OnPolicyRunner(env, ppo_cfg, run_cfg, cfg.out)
     else:
         runner = OffPolicyRunner(env, fastsac_preset(cfg.preset), run_cfg, cfg.out)
     write_run_config(cfg.out, train_seed=dataclasses.asdict(cfg), env=dataclasses.asdict(env.cfg),
