@@ -26,8 +26,8 @@ from pathlib import Path
 
 import torch
 
-from gaitspan.policies.gaitspan_actor import load_gaitspan_policy
 from gaitspan.policies.lineage import plain_ranges, seed_lineage, trained_command_ranges
+from gaitspan.policies.loading import load_gaitspan_policy
 from gaitspan.safe_io import load_plain, save_plain
 
 

@@ -114,7 +114,7 @@ def test_export_rejects_another_robots_policy(tmp_path, capsys, g1_seed_path):
 
 def test_export_of_a_policy_grown_from_a_grown_seed(tmp_path, g1_seed_path):
     """Stage 2 (grown from a grown policy.pt) goes through the same export and onnxruntime parity as stage 1."""
-    from gaitspan.policies.grown_seed import GrownSeed
+    from gaitspan.policies.loading import load_grown_seed
 
     torch.manual_seed(0)
     cfg = GaitSpanActorConfig(residual_hidden_dims=(32, 16), residual_range=1.0)
@@ -127,7 +127,7 @@ def test_export_of_a_policy_grown_from_a_grown_seed(tmp_path, g1_seed_path):
     bounds = env.action_bounds
     torch.save(gaitspan_payload(stage1, None, bounds, seed_file=g1_seed_path, command_ranges=TRAINED_BOX,
                                 robot="g1_29dof"), tmp_path / "stage1.pt")
-    grown = GrownSeed.from_file(tmp_path / "stage1.pt")
+    grown = load_grown_seed(tmp_path / "stage1.pt")
     scales = cfg.observed_wave_scales(grown.wave_scales)
     stage2 = GaitSpanActor(grown, env.layout, env.layout.dim + 4 * len(scales), env.num_actions, cfg)
     with torch.no_grad():

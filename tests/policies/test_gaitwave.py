@@ -19,9 +19,9 @@ from gaitspan.policies.gaitspan_actor import (
     GaitSpanActor,
     GaitSpanActorConfig,
     gaitspan_payload,
-    load_gaitspan_policy,
 )
 from gaitspan.policies.gaitwave import CoefficientMemory, MemoryConfig
+from gaitspan.policies.loading import load_gaitspan_policy
 from gaitspan.policies.seed import MLPSpec, ObsLayout, SeedPolicy, save_seed_checkpoint
 
 SCALES = (1.0, 1.25, 1.5, 2.0)

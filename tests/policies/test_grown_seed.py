@@ -25,11 +25,13 @@ from grown_seeds import (
     walking_seed_file,
 )
 
-from gaitspan.envs.gait import composite_scales, mirror_wave_phase_features, scaled_phases, wave_phase_features
-from gaitspan.policies.gaitspan_actor import GaitSpanActor, gaitspan_payload, load_gaitspan_policy
+from gaitspan.config.actor import composite_scales
+from gaitspan.envs.gait import mirror_wave_phase_features, scaled_phases, wave_phase_features
+from gaitspan.policies.gaitspan_actor import GaitSpanActor, gaitspan_payload
 from gaitspan.policies.gaitwave import DEFAULT_SCALES
 from gaitspan.policies.grown_seed import GrownSeed, GrownSeedError
 from gaitspan.policies.lineage import file_sha256
+from gaitspan.policies.loading import load_gaitspan_policy, load_grown_seed
 from gaitspan.policies.seed import JointMismatchError
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -42,7 +44,7 @@ def stage1(tmp_path):
     path = tmp_path / "stage1.pt"
     torch.save(grown_payload(load_walking_seed(walk)), path)
     policy = load_gaitspan_policy(torch.load(path, weights_only=True))
-    return walk, path, policy, GrownSeed.from_file(path)
+    return walk, path, policy, load_grown_seed(path)
 
 
 def stage2_actor(grown: GrownSeed, scales=DEFAULT_SCALES) -> GaitSpanActor:
@@ -81,7 +83,7 @@ def test_each_query_sees_its_phase_and_its_slab(stage1, tmp_path):
     walk = stage1[0]
     path = tmp_path / "sigma12.pt"
     torch.save(grown_payload(load_walking_seed(walk), scales=(1.0, 2.0)), path)
-    actor = stage2_actor(GrownSeed.from_file(path), scales=(1.0, 1.5))
+    actor = stage2_actor(load_grown_seed(path), scales=(1.0, 1.5))
     assert actor.wave_scales == (1.0, 2.0, 1.5, 3.0) and actor.obs_dim == LAYOUT.dim + 16
     obs = observations(1, actor.wave_scales)
     base = LAYOUT.dim
@@ -180,7 +182,7 @@ def test_lineage_is_recorded_and_loads_with_weights_only(stage1, tmp_path):
         assert torch.equal(policy(obs), stage_policy(actor)(obs))
     # Grown once more: stage 3's lineage continues the chain.
     torch.save(loaded, tmp_path / "stage2.pt")
-    stage3 = gaitspan_payload(stage2_actor(GrownSeed.from_file(tmp_path / "stage2.pt"), scales=(1.0, 1.5)), None,
+    stage3 = gaitspan_payload(stage2_actor(load_grown_seed(tmp_path / "stage2.pt"), scales=(1.0, 1.5)), None,
                               BOUNDS, command_ranges=STAGE2_BOX, robot=ROBOT)
     assert [e["source"] for e in stage3["lineage"]] == ["walk.pt", "stage1.pt", "stage2.pt"]
     assert len(load_gaitspan_policy(stage3).wave_scales) == 2 * 16
@@ -191,11 +193,11 @@ def test_a_grown_seed_without_its_trained_box_is_refused(stage1, tmp_path):
     del payload["command_ranges"]
     torch.save(payload, tmp_path / "old.pt")
     with pytest.raises(GrownSeedError, match="record_trained_command_ranges.py") as err:
-        GrownSeed.from_file(tmp_path / "old.pt")
+        load_grown_seed(tmp_path / "old.pt")
     assert "\n" not in str(err.value)
     payload["env"] = {"commands": {**STAGE1_BOX, "resample_s": 10.0}}  # files from before: the env's commands
     torch.save(payload, tmp_path / "old.pt")
-    assert GrownSeed.from_file(tmp_path / "old.pt").metadata.command_ranges["lin_vel_x"] == (0.0, 2.2)
+    assert load_grown_seed(tmp_path / "old.pt").metadata.command_ranges["lin_vel_x"] == (0.0, 2.2)
 
 
 def test_a_grown_seed_of_another_robot_is_refused(stage1):

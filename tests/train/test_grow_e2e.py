@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 
 from gaitspan.cli import main
-from gaitspan.policies.gaitspan_actor import load_gaitspan_policy
+from gaitspan.policies.loading import load_gaitspan_policy
 
 
 def test_grow_then_eval(tmp_path, g1_seed):

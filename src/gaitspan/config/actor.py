@@ -7,7 +7,7 @@ grow` builds one from its actor options (`config.grow.Grow.actor_config`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal, get_args
 
@@ -24,6 +24,16 @@ DEFAULT_SCALES = (1.0, 1.25, 1.5, 2.0)  # rho_k, the phase scales of the seed's 
 DEFAULT_BETA = (1.0, 0.25, 0.10, 0.05)  # the normalised composition's anchor coefficients
 _VARIANT_MEMORY = {"single_scale_16": dict(resolutions=(16,)), "global": dict(resolutions=(1,)),
                    "hard_partition": dict(resolutions=(8,), retrieval="hard")}
+
+
+def composite_scales(query_scales: Sequence[float], seed_scales: Sequence[float] = (1.0,)) -> tuple[float, ...]:
+    """The wave_phase scales an env must encode when a seed that itself observes scales sigma_k is queried at
+    rho_j: [rho_j * sigma_k for j for k], j-major (slab j holds the seed's whole block for query j).
+
+    A plain seed observes no block (sigma = (1,)): the list is rho itself, bit for bit (x * 1.0 == x)."""
+    if seed_scales and seed_scales[0] != 1.0:
+        raise ValueError(f"a seed's own phase scales must start with 1.0 (its own rhythm), got {tuple(seed_scales)}")
+    return tuple(float(r) * float(s) for r in query_scales for s in (seed_scales or (1.0,)))
 
 
 @dataclass
@@ -99,12 +109,10 @@ class GaitSpanActorConfig:
 
     def observed_wave_scales(self, seed_scales: tuple[float, ...] = ()) -> tuple[float, ...]:
         """The scales the env must encode for a seed that observes its own block at ``seed_scales`` (sigma; empty
-        for a plain seed): the composite [rho_j * sigma_k] (`envs.gait.composite_scales`). A vanilla actor queries a
+        for a plain seed): the composite [rho_j * sigma_k] (`composite_scales`). A vanilla actor queries a
         grown seed once, at rho = 1, so it needs the seed's own block."""
         if not seed_scales:
             return self.wave_scales
-        from gaitspan.envs.gait import composite_scales  # the env's (torch); only a grown seed gets here
-
         return composite_scales(self.wave_scales or (1.0,), seed_scales)
 
     def memory_config(self) -> MemoryConfig | None:

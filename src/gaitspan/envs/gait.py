@@ -57,16 +57,6 @@ def scaled_phases(cycles: torch.Tensor, standing: torch.Tensor, scales: Sequence
     return torch.where(standing[:, None, None], torch.full_like(moving, math.pi), moving)
 
 
-def composite_scales(query_scales: Sequence[float], seed_scales: Sequence[float] = (1.0,)) -> tuple[float, ...]:
-    """The wave_phase scales an env must encode when a seed that itself observes scales sigma_k is queried at
-    rho_j: [rho_j * sigma_k for j for k], j-major (slab j holds the seed's whole block for query j).
-
-    A plain seed observes no block (sigma = (1,)): the list is rho itself, bit for bit (x * 1.0 == x)."""
-    if seed_scales and seed_scales[0] != 1.0:
-        raise ValueError(f"a seed's own phase scales must start with 1.0 (its own rhythm), got {tuple(seed_scales)}")
-    return tuple(float(r) * float(s) for r in query_scales for s in (seed_scales or (1.0,)))
-
-
 def wave_phase_features(phases: torch.Tensor) -> torch.Tensor:
     """(N, K, 2) phases -> (N, 4K) observation block: for each scale k, (sin L, sin R, cos L, cos R).
 

@@ -39,7 +39,7 @@ from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsLayout
 from gaitspan.policies.gaitspan_actor import GaitSpanPolicy
 from gaitspan.policies.grown_seed import FIX_RANGES
 from gaitspan.policies.lineage import trained_command_ranges
-from gaitspan.policies.loading import PolicyLoadError, _read_checkpoint
+from gaitspan.policies.loading import PolicyLoadError, _read_checkpoint, load_gaitspan_policy
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.robots import RobotSpec, get_robot
 from gaitspan.robots import model as robot_model
@@ -70,8 +70,6 @@ def load_for_export(path: Path, robot: str) -> torch.nn.Module:
                                                                      spec.dof_vel_obs_scale))
     payload = _read_checkpoint(path)
     if payload.get("kind") == "gaitspan":
-        from gaitspan.policies.gaitspan_actor import load_gaitspan_policy
-
         return load_gaitspan_policy(payload)
     if payload.get("kind") == "seed":
         return SeedPolicy.from_checkpoint(path)

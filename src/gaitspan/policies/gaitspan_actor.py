@@ -15,7 +15,7 @@ the *raw* observation with its phase features replaced per scale and its command
 
 The seed may itself be a grown policy (`policies.grown_seed.GrownSeed`) that observes its own wave_phase block
 for its scales sigma_k (sigma_0 = 1). Query j at rho_j then needs that block at rho_j * sigma_k, so the env
-encodes the composite scales [rho_j * sigma_k for j for k] (`envs.gait.composite_scales`, `wave_scales`) and
+encodes the composite scales [rho_j * sigma_k for j for k] (`config.actor.composite_scales`, `wave_scales`) and
 query j reads the base layout with the phase of (j, k=0) followed by slab j. For a plain seed sigma = (1,) and
 the composite list is rho: the layout and every result are those of a plain seed.
 
@@ -34,9 +34,8 @@ supplement's "single global mapping"); hard_partition (8 bins, one-hot retrieval
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Mapping
-from dataclasses import asdict, replace
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -47,12 +46,12 @@ from gaitspan.algos.networks import GaussianActor
 from gaitspan.config.actor import COMPOSITIONS, VARIANTS, GaitSpanActorConfig  # noqa: F401 (re-exported)
 from gaitspan.envs.gait import split_wave_phase_features
 from gaitspan.envs.observations import WAVE_PHASE_PER_SCALE, ObsBlocks, ObsLayout, ObsTerm
-from gaitspan.errors import GaitSpanError, ObservationSizeError
+from gaitspan.errors import ObservationSizeError
 from gaitspan.policies.gaitwave import CoefficientMemory
-from gaitspan.policies.lineage import plain_ranges, seed_lineage, trained_command_ranges
+from gaitspan.policies.lineage import plain_ranges, seed_lineage
 from gaitspan.policies.seed import FrozenMLP, SeedPolicy, export_onnx
 from gaitspan.rewards.manager import dynamic_gate
-from gaitspan.safe_io import PolicyLoadError, check_plain, load_plain
+from gaitspan.safe_io import check_plain, load_plain
 
 PAYLOAD_FORMAT = "gaitspan-policy-v1"
 def phase_schedule_weights(speed: torch.Tensor, scales: tuple[float, ...], walk_speed: float = 1.0,
@@ -368,8 +367,8 @@ def gaitspan_payload(
     bounds: tuple[torch.Tensor, torch.Tensor], seed_file: str | Path | None = None,
     command_ranges: Mapping[str, Any] | None = None, robot: str | None = None,
 ) -> dict[str, Any]:
-    """The checkpoint dict `load_gaitspan_policy` reads: plain data only (tensors, numbers, strings, bytes,
-    lists, dicts), so it is torch.save'd and read back with weights_only=True (gaitspan.safe_io).
+    """The checkpoint dict `policies.loading.load_gaitspan_policy` reads: plain data only (tensors, numbers, strings,
+    bytes, lists, dicts), so it is torch.save'd and read back with weights_only=True (gaitspan.safe_io).
 
     Keys: format, kind='gaitspan', actor_config (GaitSpanActor.config_dict()), actor_state_dict (includes
     the seed's buffers; loading rebuilds the seed from its embedded file instead), obs_norm ({'mean', 'var', 'eps',
@@ -416,81 +415,3 @@ def gaitspan_payload(
         payload["robot"] = robot
     check_plain(payload, "GaitSpan policy")  # fail here, not when someone loads the file
     return payload
-
-
-def _seed_from_payload(payload: Mapping[str, Any], layout: ObsLayout) -> SeedPolicy:
-    """Rebuild the seed through SeedPolicy's own loaders (via a temporary file, so validation is shared); a grown
-    seed from its nested payload."""
-    if payload.get("seed_gaitspan") is not None:
-        from gaitspan.policies.grown_seed import GrownSeed
-
-        try:
-            return GrownSeed.from_payload(payload["seed_gaitspan"], str(payload.get("seed_source", "seed.pt")),
-                                          lineage=payload.get("lineage"))
-        except GaitSpanError as err:
-            raise PolicyLoadError(f"embedded grown seed: {err}") from None
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "seed"
-        try:
-            if payload.get("seed_onnx") is not None:
-                source = str(payload.get("seed_source", "seed.onnx"))
-                path = Path(tmp) / "seed.onnx"
-                path.write_bytes(payload["seed_onnx"])
-                seed = SeedPolicy.from_onnx(path, layout=layout)
-                seed.metadata = replace(seed.metadata, source=source)
-                return seed
-            if payload.get("seed_checkpoint") is not None:
-                path = Path(tmp) / "seed.pt"
-                torch.save(payload["seed_checkpoint"], path)
-                return SeedPolicy.from_checkpoint(path, layout=layout)
-        except Exception as err:  # the message names the temporary file: say what it was instead
-            raise PolicyLoadError(f"embedded seed: {str(err).replace(str(path), path.name)}") from None
-    raise PolicyLoadError("GaitSpan checkpoint carries no seed ('seed_onnx', 'seed_checkpoint' or 'seed_gaitspan')")
-
-
-def load_gaitspan_actor(payload: Mapping[str, Any]) -> GaitSpanActor:
-    """The actor of a `gaitspan_payload` dict; PolicyLoadError (one line) if the dict does not describe one."""
-    try:
-        config = payload["actor_config"]
-        layout = ObsLayout.from_dict(config["layout"])
-        actor = GaitSpanActor(
-            _seed_from_payload(payload, layout), layout, int(config["obs_dim"]), int(config["action_dim"]),
-            GaitSpanActorConfig.from_dict(config["cfg"]),
-        )
-        # The frozen seed is rebuilt from its embedded file above; the state dict's copy of its buffers is
-        # skipped, since their names depend on how the seed module stores them (ONNX graph or MLP).
-        trained = {k: v for k, v in payload["actor_state_dict"].items() if not k.startswith("seed.")}
-        missing, unexpected = actor.load_state_dict(trained, strict=False)
-        missing = [k for k in missing if not k.startswith("seed.")]
-        if missing or unexpected:
-            raise PolicyLoadError(f"GaitSpan policy's actor_state_dict does not fit its actor_config: missing "
-                                  f"{missing[:4]}, unexpected {unexpected[:4]}")
-    except PolicyLoadError:
-        raise
-    except KeyError as err:
-        raise PolicyLoadError(f"GaitSpan policy is missing key {err}") from None
-    except (TypeError, ValueError, RuntimeError) as err:  # RuntimeError: a tensor of another shape
-        what = " ".join(str(err).split()) or type(err).__name__  # one line
-        raise PolicyLoadError(f"GaitSpan policy does not describe an actor ({what[:240]})") from None
-    return actor
-
-
-def load_gaitspan_policy(payload: Mapping[str, Any]) -> GaitSpanPolicy:
-    """The deployable policy from a `gaitspan_payload` dict."""
-    actor = load_gaitspan_actor(payload)
-    norm = payload.get("obs_norm")
-    mean = std = None
-    eps, clip = 1e-2, 10.0
-    try:
-        if norm is not None:
-            mean = torch.as_tensor(norm["mean"]).float()
-            std = torch.as_tensor(norm["std"]).float() if "std" in norm else torch.as_tensor(norm["var"]).float().sqrt()
-            eps, clip = float(norm.get("eps", eps)), float(norm.get("clip", clip))
-        bounds = payload["bounds"]
-        low, high = (bounds["low"], bounds["high"]) if isinstance(bounds, Mapping) else bounds
-    except KeyError as err:
-        raise PolicyLoadError(f"GaitSpan policy is missing key {err} (in obs_norm or bounds)") from None
-    ranges, _ = trained_command_ranges(payload)
-    lineage = payload.get("lineage")
-    return GaitSpanPolicy(actor, mean, std, torch.as_tensor(low), torch.as_tensor(high), eps, clip,
-                          command_ranges=ranges, lineage=list(lineage) if lineage is not None else None)

@@ -5,10 +5,13 @@ bounds) the interface `GaitSpanActor` expects of a seed, `SeedPolicy`'s: ``forwa
 action``, frozen (every parameter turned into a buffer, always in eval mode), ``metadata`` whose command_ranges is
 R_seed, ``layout`` (the base seed layout) and ``wave_scales``: the scales sigma_k of the wave_phase block it reads
 after that layout (sigma_0 = 1). The new stage queries it at rho_j on the composite block [rho_j * sigma_k]
-(`envs.gait.composite_scales`); at rho = 1 it sees exactly the observation it was trained on.
+(`config.actor.composite_scales`); at rho = 1 it sees exactly the observation it was trained on.
 
 R_seed of a grown seed is the command box the grown policy was trained on (`policies.lineage`), not its own seed's
 [-1, 1]: the grown policy runs there. A file that records no box is refused (one line naming the fix).
+
+Read from a file by `policies.loading.load_grown_seed` (from a payload: `grown_seed_from_payload`): reading
+a grown policy recurses through its seeds, so it lives above both this module and `policies.gaitspan_actor`.
 
 Only the policy.pt is accepted, not its ONNX export: the .pt holds the exact weights and structure as plain data
 (the grown seed at rho = 1 then acts bit for bit as the stage-1 policy), its lineage and its trained box, with no
@@ -28,8 +31,8 @@ from torch import nn
 
 from gaitspan.envs.observations import ObsLayout
 from gaitspan.errors import GaitSpanError, ObservationSizeError
-from gaitspan.policies.gaitspan_actor import GaitSpanPolicy, load_gaitspan_policy
-from gaitspan.policies.lineage import file_sha256, lineage_entry, seed_lineage, trained_command_ranges
+from gaitspan.policies.gaitspan_actor import GaitSpanPolicy
+from gaitspan.policies.lineage import trained_command_ranges
 from gaitspan.policies.seed import JointMismatchError, _freeze
 
 FIX_RANGES = "notes/probes/record_trained_command_ranges.py"  # writes command_ranges into an older policy.pt
@@ -40,7 +43,8 @@ class GrownSeedError(GaitSpanError, ValueError):
 
 
 class GrownSeed(nn.Module):
-    """A grown policy as a frozen seed: forward(obs (..., obs_dim)) -> the policy's deterministic raw action."""
+    """A grown policy as a frozen seed: forward(obs (..., obs_dim)) -> the policy's deterministic raw action.
+    ``payload``: the dict ``policy`` was read from; ``lineage``: its ancestors, then itself."""
 
     def __init__(self, policy: GaitSpanPolicy, payload: Mapping[str, Any], source: str,
                  lineage: Sequence[Mapping[str, Any]]) -> None:
@@ -56,39 +60,6 @@ class GrownSeed(nn.Module):
         # Joints and gains are the walking seed's (the grown policy keeps them); R_seed is the trained box.
         self.metadata = replace(policy.metadata, source=source, obs_dim=policy.obs_dim, command_ranges=ranges)
         super().train(False)
-
-    # ---------------------------------------------------------------------------------------------- loading
-    @classmethod
-    def from_payload(cls, payload: Mapping[str, Any], source: str, sha256: str | None = None,
-                     lineage: Sequence[Mapping[str, Any]] | None = None) -> GrownSeed:
-        """The grown policy of a `gaitspan_payload` dict as a seed. ``lineage``: the chain ending at this seed (a
-        stage's file records it); None derives it from the payload's own lineage plus an entry for this file."""
-        if not isinstance(payload, Mapping) or payload.get("kind") != "gaitspan":
-            raise GrownSeedError(f"{source}: not a grown GaitSpan policy")
-        policy = load_gaitspan_policy(payload)
-        if lineage is None:
-            ancestors = payload.get("lineage")
-            if ancestors is None:  # written before lineage existed: its embedded seed is the one ancestor
-                ancestors = seed_lineage(policy.actor.seed, payload.get("robot"))
-            own = lineage_entry("gaitspan", source, sha256, payload.get("robot"), policy.command_ranges)
-            lineage = [*ancestors, own]
-        return cls(policy, payload, source, lineage)
-
-    @classmethod
-    def from_file(cls, path: str | Path) -> GrownSeed:
-        """The grown policy file at ``path`` (a policy.pt `gaitspan grow` wrote) as a seed."""
-        from gaitspan.policies.loading import _read_checkpoint
-
-        path = Path(path)
-        payload = _read_checkpoint(path)  # plain data, weights_only=True; the keys a grown policy needs
-        if trained_command_ranges(payload)[0] is None:
-            raise GrownSeedError(no_trained_box(str(path), payload))
-        try:
-            return cls.from_payload(payload, path.name, sha256=file_sha256(path))
-        except GrownSeedError:
-            raise
-        except GaitSpanError as err:
-            raise GrownSeedError(f"{path}: {err}") from None
 
     # ---------------------------------------------------------------------------------------------- interface
     @property

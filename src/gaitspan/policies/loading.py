@@ -1,20 +1,35 @@
 """Load any policy the project can run (released ONNX seeds, project seeds, grown checkpoints) for an env.
 
 A .pt policy is data, never code: it is read with weights_only=True (gaitspan.safe_io), and every way it
-can be wrong (old pickled format, missing keys, wrong kind, other robot) is one PolicyLoadError-like line."""
+can be wrong (old pickled format, missing keys, wrong kind, other robot) is one PolicyLoadError-like line.
+
+Reading a grown policy lives here, above the two modules it builds from: `policies.gaitspan_actor` (the actor, and
+`gaitspan_payload`, the dict it is saved as) and `policies.grown_seed` (a grown policy frozen as a seed). A grown
+policy's seed may itself be a grown policy, so the reader recurses through both (`load_gaitspan_policy` ->
+`_seed_from_payload` -> `grown_seed_from_payload` -> `load_gaitspan_policy`), and neither of them imports the
+other."""
 
 from __future__ import annotations
 
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import torch
 
+from gaitspan.envs.observations import ObsLayout
 from gaitspan.errors import GaitSpanError, input_file_problem
+from gaitspan.policies.baselines import load_baseline_policy
+from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, GaitSpanPolicy
+from gaitspan.policies.grown_seed import GrownSeed, GrownSeedError, no_trained_box
+from gaitspan.policies.lineage import file_sha256, lineage_entry, seed_lineage, trained_command_ranges
 from gaitspan.policies.seed import JointMismatchError, ObservationSizeError, SeedPolicy
 from gaitspan.safe_io import PolicyLoadError, UnreadableFileError, load_plain
 
-__all__ = ["PolicyLoadError", "check_policy_files", "load_policy", "parse_policy_args"]
+__all__ = ["PolicyLoadError", "check_policy_files", "grown_seed_from_payload", "load_gaitspan_actor",
+           "load_gaitspan_policy", "load_grown_seed", "load_policy", "parse_policy_args"]
 
 # Keys a grown policy must carry besides its seed (one of SEED_KEYS), and in its actor_config.
 GAITSPAN_KEYS = ("actor_config", "actor_state_dict", "bounds")
@@ -113,16 +128,12 @@ def _load_checkpoint(path: Path) -> tuple[torch.nn.Module, str | None]:
         metadata = payload.get("metadata")
         return SeedPolicy.from_checkpoint(path), metadata.get("robot") if isinstance(metadata, dict) else None
     if kind == "gaitspan":
-        from gaitspan.policies.gaitspan_actor import load_gaitspan_policy
-
         try:
             policy = load_gaitspan_policy(payload)
         except GaitSpanError as err:
             raise type(err)(f"{path}: {err}") from None
         return policy, payload.get("robot")
     if kind in ("baseline", "multi_experts"):  # gaitspan compare's baselines (policies.baselines)
-        from gaitspan.policies.baselines import load_baseline_policy
-
         try:
             policy = load_baseline_policy(payload)
         except GaitSpanError as err:
@@ -130,3 +141,111 @@ def _load_checkpoint(path: Path) -> tuple[torch.nn.Module, str | None]:
         return policy, payload.get("robot")
     raise PolicyLoadError(f"{path}: unknown policy kind {kind!r} (expected 'seed', 'gaitspan', 'baseline' or "
                           "'multi_experts')")
+
+
+# ------------------------------------------------------------------------------------------- grown policies
+def _seed_from_payload(payload: Mapping[str, Any], layout: ObsLayout) -> SeedPolicy | GrownSeed:
+    """Rebuild the seed through SeedPolicy's own loaders (via a temporary file, so validation is shared); a grown
+    seed from its nested payload."""
+    if payload.get("seed_gaitspan") is not None:
+        try:
+            return grown_seed_from_payload(payload["seed_gaitspan"], str(payload.get("seed_source", "seed.pt")),
+                                           lineage=payload.get("lineage"))
+        except GaitSpanError as err:
+            raise PolicyLoadError(f"embedded grown seed: {err}") from None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "seed"
+        try:
+            if payload.get("seed_onnx") is not None:
+                source = str(payload.get("seed_source", "seed.onnx"))
+                path = Path(tmp) / "seed.onnx"
+                path.write_bytes(payload["seed_onnx"])
+                seed = SeedPolicy.from_onnx(path, layout=layout)
+                seed.metadata = replace(seed.metadata, source=source)
+                return seed
+            if payload.get("seed_checkpoint") is not None:
+                path = Path(tmp) / "seed.pt"
+                torch.save(payload["seed_checkpoint"], path)
+                return SeedPolicy.from_checkpoint(path, layout=layout)
+        except Exception as err:  # the message names the temporary file: say what it was instead
+            raise PolicyLoadError(f"embedded seed: {str(err).replace(str(path), path.name)}") from None
+    raise PolicyLoadError("GaitSpan checkpoint carries no seed ('seed_onnx', 'seed_checkpoint' or 'seed_gaitspan')")
+
+
+def load_gaitspan_actor(payload: Mapping[str, Any]) -> GaitSpanActor:
+    """The actor of a `gaitspan_payload` dict; PolicyLoadError (one line) if the dict does not describe one."""
+    try:
+        config = payload["actor_config"]
+        layout = ObsLayout.from_dict(config["layout"])
+        actor = GaitSpanActor(
+            _seed_from_payload(payload, layout), layout, int(config["obs_dim"]), int(config["action_dim"]),
+            GaitSpanActorConfig.from_dict(config["cfg"]),
+        )
+        # The frozen seed is rebuilt from its embedded file above; the state dict's copy of its buffers is
+        # skipped, since their names depend on how the seed module stores them (ONNX graph or MLP).
+        trained = {k: v for k, v in payload["actor_state_dict"].items() if not k.startswith("seed.")}
+        missing, unexpected = actor.load_state_dict(trained, strict=False)
+        missing = [k for k in missing if not k.startswith("seed.")]
+        if missing or unexpected:
+            raise PolicyLoadError(f"GaitSpan policy's actor_state_dict does not fit its actor_config: missing "
+                                  f"{missing[:4]}, unexpected {unexpected[:4]}")
+    except PolicyLoadError:
+        raise
+    except KeyError as err:
+        raise PolicyLoadError(f"GaitSpan policy is missing key {err}") from None
+    except (TypeError, ValueError, RuntimeError) as err:  # RuntimeError: a tensor of another shape
+        what = " ".join(str(err).split()) or type(err).__name__  # one line
+        raise PolicyLoadError(f"GaitSpan policy does not describe an actor ({what[:240]})") from None
+    return actor
+
+
+def load_gaitspan_policy(payload: Mapping[str, Any]) -> GaitSpanPolicy:
+    """The deployable policy from a `gaitspan_payload` dict."""
+    actor = load_gaitspan_actor(payload)
+    norm = payload.get("obs_norm")
+    mean = std = None
+    eps, clip = 1e-2, 10.0
+    try:
+        if norm is not None:
+            mean = torch.as_tensor(norm["mean"]).float()
+            std = torch.as_tensor(norm["std"]).float() if "std" in norm else torch.as_tensor(norm["var"]).float().sqrt()
+            eps, clip = float(norm.get("eps", eps)), float(norm.get("clip", clip))
+        bounds = payload["bounds"]
+        low, high = (bounds["low"], bounds["high"]) if isinstance(bounds, Mapping) else bounds
+    except KeyError as err:
+        raise PolicyLoadError(f"GaitSpan policy is missing key {err} (in obs_norm or bounds)") from None
+    ranges, _ = trained_command_ranges(payload)
+    lineage = payload.get("lineage")
+    return GaitSpanPolicy(actor, mean, std, torch.as_tensor(low), torch.as_tensor(high), eps, clip,
+                          command_ranges=ranges, lineage=list(lineage) if lineage is not None else None)
+
+
+# ------------------------------------------------------------------------------------------- grown seeds
+def grown_seed_from_payload(payload: Mapping[str, Any], source: str, sha256: str | None = None,
+                            lineage: Sequence[Mapping[str, Any]] | None = None) -> GrownSeed:
+    """The grown policy of a `gaitspan_payload` dict as a seed. ``lineage``: the chain ending at this seed (a
+    stage's file records it); None derives it from the payload's own lineage plus an entry for this file."""
+    if not isinstance(payload, Mapping) or payload.get("kind") != "gaitspan":
+        raise GrownSeedError(f"{source}: not a grown GaitSpan policy")
+    policy = load_gaitspan_policy(payload)
+    if lineage is None:
+        ancestors = payload.get("lineage")
+        if ancestors is None:  # written before lineage existed: its embedded seed is the one ancestor
+            ancestors = seed_lineage(policy.actor.seed, payload.get("robot"))
+        own = lineage_entry("gaitspan", source, sha256, payload.get("robot"), policy.command_ranges)
+        lineage = [*ancestors, own]
+    return GrownSeed(policy, payload, source, lineage)
+
+
+def load_grown_seed(path: str | Path) -> GrownSeed:
+    """The grown policy file at ``path`` (a policy.pt `gaitspan grow` wrote) as a seed."""
+    path = Path(path)
+    payload = _read_checkpoint(path)  # plain data, weights_only=True; the keys a grown policy needs
+    if trained_command_ranges(payload)[0] is None:
+        raise GrownSeedError(no_trained_box(str(path), payload))
+    try:
+        return grown_seed_from_payload(payload, path.name, sha256=file_sha256(path))
+    except GrownSeedError:
+        raise
+    except GaitSpanError as err:
+        raise GrownSeedError(f"{path}: {err}") from None

@@ -23,6 +23,7 @@ from gaitspan.envs.growth_env import GrowthEnv
 from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.policies.gaitspan_actor import GaitSpanActor, GaitSpanActorConfig, gaitspan_payload
 from gaitspan.policies.grown_seed import GrownSeed, is_grown_policy_file
+from gaitspan.policies.loading import load_grown_seed
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
 from gaitspan.train.objective import CoefficientAnchorLoss, CoefficientLog
@@ -130,7 +131,7 @@ def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy | GrownSeed:
     if path.suffix == ".onnx":
         seed = SeedPolicy.from_onnx(path, layout=env.layout)
     elif is_grown_policy_file(path):
-        seed = GrownSeed.from_file(path)
+        seed = load_grown_seed(path)
     else:
         seed = SeedPolicy.from_checkpoint(path)
     seed.check_robot(env.spec.joint_names, env.spec.name)
