@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import datetime
 import io
+import logging
 import math
 import os
 import re
@@ -29,11 +30,14 @@ from tyro.conf import OmitArgPrefixes, Positional
 
 from gaitspan.config.compare import Compare
 from gaitspan.config.eval import ReportConfig, SimVariantName, SweepConfig
-from gaitspan.config.grow import PRESETS, Grow, current_flags
+from gaitspan.config.grow import PRESETS, Grow, current_flags, replaced
 from gaitspan.config.robots import RobotName
 from gaitspan.config.train_seed import TrainSeed
 from gaitspan.errors import GaitSpanError, input_file_problem
 from gaitspan.log import show_messages
+
+
+log = logging.getLogger(__name__)
 
 
 class UsageError(GaitSpanError, ValueError):
@@ -390,9 +394,27 @@ def _policy_paths(value) -> list[Path]:
     return [Path(str(v).partition("=")[2] if "=" in str(v) else str(v)) for v in items]
 
 
+def settled_backend(cmd: Grow) -> tuple[Grow, str | None]:
+    """``cmd`` with --backend auto settled on this machine (`gaitspan.sim.backends.auto_backend`: warp where MuJoCo
+    Warp is installed and torch sees a CUDA GPU, else cpu), and the note printed before the run when auto falls back
+    to the CPU (None otherwise). The command asks the machine; the config only holds what was asked for."""
+    if cmd.env.backend != "auto":
+        return cmd, None
+    from gaitspan.sim.backends import auto_backend
+
+    backend, why = auto_backend()
+    settled = replaced(cmd, {"env": {"backend": backend}})
+    if backend != "cpu":
+        return settled, None
+    return settled, (f"note: --preset {cmd.preset}: {why}, so the physics runs on the CPU backend; {cmd.env.envs} "
+                     "envs there are slow (--envs, --seconds for a look)")
+
+
 def check_options(cmd) -> None:
     """Raise UsageError for the first value no run can use: counts <= 0, non-positive durations, a rollout no
     longer than its warm-up, a missing input file (BackendUnavailableError: a backend not installed here)."""
+    if isinstance(cmd, Grow):
+        cmd, _ = settled_backend(cmd)  # the memory check is the CPU backend's
     opts = options(cmd.resolved() if isinstance(cmd, (Grow, Report)) else cmd)  # --preset / --quick values filled in
     for flag, value in opts.items():
         key = flag.rsplit(".", 1)[-1].removeprefix("--")
@@ -574,6 +596,9 @@ def dispatch(cmd) -> int:
     if isinstance(cmd, Grow):
         from gaitspan.train.grow import grow_command
 
+        cmd, note = settled_backend(cmd)
+        if note is not None:
+            log.info(note)
         return grow_command(cmd)
     if isinstance(cmd, TrainSeed):
         from gaitspan.train.seed_training import train_seed

@@ -11,6 +11,7 @@ import pytest
 from gaitspan import cli
 from gaitspan.config.grow import CPU_SECONDS, PAPER_ITERATIONS, PRESETS, Grow, preset_budget, replaced
 from gaitspan.config.robots import ROBOT_NAMES
+from gaitspan.errors import ConfigError
 from gaitspan.sim import backends
 
 
@@ -35,7 +36,9 @@ def test_grow_with_no_options_is_todays_cpu_run():
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_the_paper_preset_trains_each_robot_for_the_papers_iterations(robot, monkeypatch):
     monkeypatch.setattr(backends, "auto_backend", lambda: ("warp", None))
-    cfg = grow("--preset", "paper", "--robot", robot).resolved()
+    settled, backend_note = cli.settled_backend(grow("--preset", "paper", "--robot", robot))
+    assert backend_note is None
+    cfg = settled.resolved()
     expected = {"g1": 50_000, "t1": 100_000, "k1": 100_000}[robot.split("_")[0]]
     assert (cfg.steps, cfg.seconds) == (expected, None)
     assert (cfg.algo, cfg.env.envs, cfg.env.terrain, cfg.env.backend) == ("fastsac", 4096, "mixed", "warp")
@@ -50,15 +53,19 @@ def test_the_paper_preset_trains_each_robot_for_the_papers_iterations(robot, mon
 
 def test_without_cuda_the_paper_preset_says_it_runs_on_the_cpu(monkeypatch):
     monkeypatch.setattr(backends, "auto_backend", lambda: ("cpu", "torch sees no CUDA GPU"))
-    cfg = grow("--preset", "paper").resolved()
+    assert grow("--preset", "paper").resolved().env.backend == "auto"  # the config holds what was asked for
+    settled, backend_note = cli.settled_backend(grow("--preset", "paper"))
+    cfg = settled.resolved()
     assert cfg.env.backend == "cpu" and cfg.env.terrain == "mixed"
-    first = grow("--preset", "paper").preset_notes()[0]
-    assert first.startswith("note: --preset paper: torch sees no CUDA GPU, so the physics runs on the CPU backend")
+    assert backend_note.startswith("note: --preset paper: torch sees no CUDA GPU, so the physics runs on the CPU "
+                                   "backend; 4096 envs there are slow")
+    with pytest.raises(ConfigError, match="--backend auto is settled by the command"):
+        grow("--preset", "paper").env_config()  # an env is never built on an unsettled backend
     # given values win, and leave nothing to note
     given = grow("--preset", "paper", "--backend", "cpu", "--terrain", "flat", "--seconds", "60", "--envs", "8")
     resolved = given.resolved()
     assert (resolved.env.backend, resolved.env.terrain, resolved.steps, resolved.env.envs) == ("cpu", "flat", None, 8)
-    assert given.preset_notes() == []
+    assert given.preset_notes() == [] and cli.settled_backend(given) == (given, None)
     assert grow("--preset", "paper", "--backend", "warp").resolved().env.backend == "warp"  # require_backend checks
     cli.check_options(grow("--preset", "paper"))  # no "no budget" error: the paper's steps are the budget
 

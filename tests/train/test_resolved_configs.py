@@ -100,9 +100,11 @@ def parse_grow(line: str):
 def grow_configs(cfg) -> dict:
     """What a run of ``cfg`` (as parsed) trains with: its run, env, reward, anchor, actor and learner configs, and
     the notes it prints first."""
+    from gaitspan.cli import settled_backend
     from gaitspan.train.grow import rank_env_config, runner_class
 
-    notes = cfg.preset_notes()
+    cfg, backend_note = settled_backend(cfg)  # as `gaitspan grow` runs it (gaitspan.cli.dispatch)
+    notes = ([backend_note] if backend_note is not None else []) + cfg.preset_notes()
     cfg = cfg.resolved()
     agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
     actor_cfg = cfg.actor_config()

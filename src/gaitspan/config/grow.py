@@ -199,6 +199,9 @@ class Grow:
         growth commands up to max_speed, `task_rewards`, and the wave_phase block for ``wave_scales`` (none: the
         seed's own layout, as the baselines observe)."""
         env = self.env
+        if env.backend == "auto":
+            raise ConfigError("--backend auto is settled by the command before an env is built "
+                              "(gaitspan.cli.settled_backend): give cpu or warp here")
         cfg = EnvConfig(robot=env.robot, num_envs=env.envs, nthread=env.threads, seed=self.seed, backend=env.backend,
                         device=env.device, terrain=env.terrain, commands=CommandConfig.growth(env.max_speed),
                         rewards=self.task_rewards(), wave_scales=tuple(wave_scales))
@@ -220,26 +223,17 @@ class Grow:
             residual_range_run=actor.residual_range_run, gate_center=gate.center, gate_width=gate.width)
 
     def resolved(self) -> Grow:
-        """This config with backend auto resolved (`gaitspan.sim.backends.auto_backend`) and, with no budget given,
-        the preset's (`preset_budget`)."""
-        cfg = self
-        if cfg.env.backend == "auto":
-            from gaitspan.sim.backends import auto_backend
-
-            cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, backend=auto_backend()[0]))
-        if cfg.seconds is None and cfg.steps is None:
-            cfg = dataclasses.replace(cfg, **preset_budget(cfg.preset, cfg.env.robot))
-        return cfg
+        """This config with, where no budget is given, the preset's (`preset_budget`). --backend auto is not
+        settled here: what it means depends on the machine, which the command asks (`gaitspan.cli.settled_backend`)
+        before anything reads this config."""
+        if self.seconds is None and self.steps is None:
+            return dataclasses.replace(self, **preset_budget(self.preset, self.env.robot))
+        return self
 
     def preset_notes(self) -> list[str]:
-        """What the preset chose that a user may not expect, printed before the run: the paper's budget, and
-        auto's fall-back to the CPU backend (with why)."""
+        """What the preset chose that a user may not expect, printed before the run: the paper's budget (auto's
+        fall-back to the CPU backend is noted where auto is settled, `gaitspan.cli.settled_backend`)."""
         cfg, notes = self.resolved(), []
-        if self.env.backend == "auto" and cfg.env.backend == "cpu":
-            from gaitspan.sim.backends import auto_backend
-
-            notes.append(f"note: --preset {self.preset}: {auto_backend()[1]}, so the physics runs on the CPU "
-                         f"backend; {cfg.env.envs} envs there are slow (--envs, --seconds for a look)")
         if self.seconds is None and self.steps is None and self.preset == "paper":
             family = cfg.env.robot.split("_")[0].upper()
             notes.append(f"note: --preset paper: {cfg.steps:,} steps of {cfg.env.envs} envs, the paper's {family} "

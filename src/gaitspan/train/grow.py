@@ -53,16 +53,17 @@ def runner_class(algo: str) -> type:
 
 
 def grow_command(cfg: Grow) -> int:
-    """`gaitspan grow` with ``cfg`` as parsed: prints the preset's notes (`Grow.preset_notes`), then
-    `run_grow(cfg.resolved())`; returns its exit code."""
+    """`gaitspan grow` with ``cfg`` as parsed, its backend settled (`gaitspan.cli.settled_backend`): prints the
+    preset's notes (`Grow.preset_notes`), then `run_grow(cfg.resolved())`; returns its exit code."""
     for note in cfg.preset_notes():
         log.info(note)
     return run_grow(cfg.resolved())
 
 
 def run_grow(cfg: Grow) -> int:
-    """Train with a resolved config (`Grow.resolved`: backend and budget settled) and write OUT/policy.pt; returns the
-    exit code: 0, 1 if the NaN guard stopped the run, 130 if it was interrupted (checkpoint and policy saved)."""
+    """Train with a resolved config (backend settled, `gaitspan.cli.settled_backend`; budget filled, `Grow.resolved`)
+    and write OUT/policy.pt; returns the exit code: 0, 1 if the NaN guard stopped the run, 130 if it was
+    interrupted (checkpoint and policy saved)."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
