@@ -30,7 +30,7 @@ from tyro.conf import OmitArgPrefixes, Positional
 
 from gaitspan.config.compare import Compare
 from gaitspan.config.eval import ReportConfig, SimVariantName, SweepConfig
-from gaitspan.config.grow import PRESETS, Grow, current_flags, replaced
+from gaitspan.config.grow import PRESETS, Grow, current_flags, replaced, summary_speeds
 from gaitspan.config.robots import RobotName
 from gaitspan.config.train_seed import TrainSeed
 from gaitspan.errors import GaitSpanError, input_file_problem
@@ -589,17 +589,32 @@ def check_seed_first(cmd) -> None:
         released_seed(cmd.env.robot)  # NoSeedError names --seed-policy and train-seed
 
 
+def grow(cmd: Grow) -> int:
+    """`gaitspan grow`: --backend auto settled (`settled_backend`, its note printed), the training
+    (`gaitspan.train.grow.grow_command`, printing the speed each snapshot reaches: `gaitspan.eval.summary.
+    snapshot_probe`), then, after a finished run and unless --no-summary, the closing table of the grown policy
+    against its seed (`gaitspan.eval.summary.grow_summary`). Training sits below evaluation and imports none of it,
+    so the command puts the two together. Returns the training's exit code."""
+    from gaitspan.eval.summary import grow_summary, snapshot_probe
+    from gaitspan.train import distributed as ddp
+    from gaitspan.train.grow import grow_command, seed_file
+
+    cmd, note = settled_backend(cmd)
+    if note is not None:
+        log.info(note)
+    code = grow_command(cmd, probe=snapshot_probe(cmd))
+    if code == 0 and cmd.summary and ddp.is_main():  # not after a NaN stop (1) or Ctrl-C (130); rank 0 prints
+        print(grow_summary(cmd.env.robot, cmd.out / "policy.pt", seed_file(cmd.seed_policy, cmd.env.robot),
+                           speeds=summary_speeds(cmd.env.max_speed), threads=max(cmd.env.threads, 1)))
+    return code
+
+
 def dispatch(cmd) -> int:
-    """Run a parsed command and return its exit code: `gaitspan.train.grow.grow_command` for grow,
+    """Run a parsed command and return its exit code: `grow` (this module's) for grow,
     `gaitspan.train.seed_training.train_seed` for train-seed, `gaitspan.eval.comparison.run_compare` for compare
     (each imported only here, when it runs); the other commands are this module's and run themselves."""
     if isinstance(cmd, Grow):
-        from gaitspan.train.grow import grow_command
-
-        cmd, note = settled_backend(cmd)
-        if note is not None:
-            log.info(note)
-        return grow_command(cmd)
+        return grow(cmd)
     if isinstance(cmd, TrainSeed):
         from gaitspan.train.seed_training import train_seed
 

@@ -83,3 +83,40 @@ def test_one_gate_for_the_reward_the_actor_and_the_baselines():
     torch.testing.assert_close(bound(2.0 * command[:, :2], 3), expected)  # the command read from scaled columns
     torch.testing.assert_close(expected[:, 0], 0.5 + 1.0 * g)
     assert speed_gated_bound(None, 1.5, g, 3) is None and torch.all(speed_gated_bound(0.5, None, g, 3) == 0.5)
+
+
+@pytest.mark.parametrize("code", [0, 1, 130])
+def test_grow_trains_with_the_snapshot_probe_then_prints_the_closing_summary(code, tmp_path, monkeypatch, capsys):
+    """`gaitspan grow` (`cli.grow`) hands training the speed probe at the running target (cmd 2.8 at --max-speed 3)
+    and, after a finished run only, prints grown vs seed at the summary speeds; --no-summary / --no-snapshot-probe
+    drop each. Training itself is stubbed: what is checked is what the command puts together."""
+    import gaitspan.eval.summary as summary
+    import gaitspan.train.grow as train_grow
+    from gaitspan.sim import backends
+
+    seen = {}
+
+    def fake_grow_command(cfg, probe=None):
+        seen.update(cfg=cfg, probe=probe)
+        return code
+
+    def fake_summary(robot, grown, seed, speeds, threads):
+        return f"summary {robot} {grown} {seed} {speeds} {threads}"
+
+    monkeypatch.setattr(train_grow, "grow_command", fake_grow_command)
+    monkeypatch.setattr(summary, "grow_summary", fake_summary)
+    seed = tmp_path / "seed.onnx"
+    args = ("--max-speed", "3", "--threads", "2", "--seed-policy", str(seed), "--out", str(tmp_path / "run"))
+    assert cli.grow(grow(*args)) == code
+    assert isinstance(seen["probe"], summary.SpeedProbe) and seen["probe"].cfg.speeds == (2.8,)
+    printed = capsys.readouterr().out
+    expected = f"summary g1_29dof {tmp_path / 'run' / 'policy.pt'} {seed} (0.5, 1.0, 1.5, 2.0, 2.5, 2.8) 2"
+    assert (expected in printed) == (code == 0)
+    assert cli.grow(grow(*args, "--no-summary", "--no-snapshot-probe")) == code
+    assert seen["probe"] is None and "summary" not in capsys.readouterr().out
+    # --backend auto reaches training settled, after its note
+    monkeypatch.setattr(backends, "auto_backend", lambda: ("cpu", "torch sees no CUDA GPU"))
+    cli.show_messages()
+    cli.grow(grow("--preset", "paper", *args, "--no-summary"))
+    assert seen["cfg"].env.backend == "cpu"
+    assert "note: --preset paper: torch sees no CUDA GPU" in capsys.readouterr().out

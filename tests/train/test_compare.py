@@ -305,7 +305,7 @@ def _fake_trainers(monkeypatch) -> dict:
                               "algo": "ppo", "seed": grow.seed}}, grow.out / "policy.pt")
         return 0
 
-    monkeypatch.setattr(compare, "grow_command", lambda grow: finish(grow, "grow"))
+    monkeypatch.setattr(compare, "grow_command", lambda grow, probe=None: finish(grow, "grow"))
     for name in ("train_scratch", "train_scratch_residual", "train_finetune"):
         monkeypatch.setattr(compare, name, lambda grow, name=name: finish(grow, name))
     monkeypatch.setattr(compare, "train_multi_experts", lambda grow, bands, weight: finish(grow, "train_multi_experts"))
@@ -491,3 +491,17 @@ def test_a_robot_without_released_seed_compares_from_seed_policy(tmp_path, capsy
         rows = list(csv.DictReader(f))
     assert [(r["method"], r["repeats"]) for r in rows] == [("seed", "1"), ("gaitspan", "2")]
     assert json.loads((out / "compare.json").read_text())["methods"]["seed"]["repeats"][0]["policy"] == str(G1_23_SEED)
+
+
+def test_growth_runs_of_a_comparison_get_the_snapshot_probe():
+    """As in `gaitspan grow`, each growth method's run prints the speed its snapshots reach at the running target
+    (cmd 2.0 at the default max speed); the baselines and the seed train no GaitSpan actor and get none."""
+    from gaitspan.config.compare import Compare
+    from gaitspan.eval.comparison import growth_probe
+    from gaitspan.eval.summary import SpeedProbe
+
+    cfg = Compare(robot="t1_29dof", methods=("seed", "gaitspan", "no_temporal", "scratch"), steps=24)
+    probe = growth_probe(cfg, "gaitspan", 1)
+    assert isinstance(probe, SpeedProbe) and (probe.cfg.robot, probe.cfg.speeds) == ("t1_29dof", (2.0,))
+    assert isinstance(growth_probe(cfg, "no_temporal"), SpeedProbe)
+    assert growth_probe(cfg, "scratch") is None and growth_probe(cfg, "seed") is None

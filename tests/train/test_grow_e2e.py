@@ -38,7 +38,7 @@ def test_the_snapshot_speed_probe_reads_a_policy_file(g1_seed_path):
     """What the progress line prints at each snapshot: the released seed does not run (~0.7 m/s at cmd 2.0)."""
     import re
 
-    from gaitspan.train.grow import SpeedProbe
+    from gaitspan.eval.summary import SpeedProbe
 
     line = SpeedProbe("g1_29dof", 2.0)(g1_seed_path)
     match = re.fullmatch(r"(\d+\.\d\d) m/s at cmd 2 \((\d+)% falls, 4 envs, 6 s\)", line)

@@ -30,6 +30,7 @@ from gaitspan.config.eval import IN_DISTRIBUTION_MAX, SweepConfig
 from gaitspan.config.grow import PRESETS
 from gaitspan.eval import figures
 from gaitspan.eval.report import CSS, _environment, _img, _num, _table
+from gaitspan.eval.summary import SpeedProbe, snapshot_probe
 from gaitspan.eval.sweep import _finite_or_null
 from gaitspan.train.baselines import INTERRUPTED
 from gaitspan.train.comparison_runs import (
@@ -41,6 +42,7 @@ from gaitspan.train.comparison_runs import (
     schedule,
     train_entry,
     train_method,
+    training_config,
 )
 
 log = logging.getLogger(__name__)
@@ -49,6 +51,12 @@ SUMMARY_COLUMNS = ("tracking_error", "mean_flight_time", "fall_rate", "mean_powe
 STATISTICS = ("mean", "min", "max")  # summary.csv's columns per metric with several repeats
 FIGURE_METRICS = ("tracking_error", "mean_flight_time")
 EVAL_CACHE = "compare_eval.json"
+
+
+def growth_probe(cfg: Compare, method: str, repeat: int = 0) -> SpeedProbe | None:
+    """The snapshot probe of a method's run: a growth run prints the speed each snapshot reaches, as `gaitspan
+    grow` does (`eval.summary.snapshot_probe`); the baselines and the seed take none."""
+    return snapshot_probe(training_config(cfg, method, repeat)) if method in GROW_FLAGS else None
 
 
 def sweep_config(cfg: Compare) -> SweepConfig:
@@ -333,7 +341,7 @@ def run_compare(cfg: Compare) -> int:
         seed = None if method == "seed" else repeat_seed(cfg, repeat)
         label = method if cfg.repeats == 1 or seed is None else f"{method} repeat {repeat} (seed {seed})"
         log.info(f"\n=== [{i + 1}/{len(plan)}] {label} ===")
-        run = train_method(cfg, method, repeat)
+        run = train_method(cfg, method, repeat, growth_probe(cfg, method, repeat))
         runs.setdefault(method, []).append(run)
         log.info(f"[compare] {label}: {run['status']}")
         run.update(repeat=repeat, seed=seed)

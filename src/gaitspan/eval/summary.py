@@ -1,4 +1,6 @@
-"""The closing summary of `gaitspan grow`: grown policy against its seed on one quick sweep, and what to run next."""
+"""What `gaitspan grow` prints about its policy files: the speed each snapshot reaches while it trains
+(`snapshot_probe`), and the closing summary, the grown policy against its seed on one quick sweep and what to run
+next (`grow_summary`). Training imports no evaluation; the command hands these to the run (`gaitspan.cli.grow`)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,7 @@ import shlex
 from pathlib import Path
 
 from gaitspan.config.eval import SweepConfig
+from gaitspan.config.grow import Grow, running_target
 
 
 def grow_summary(
@@ -80,3 +83,29 @@ def grew(metrics: dict[str, dict[float, dict]], speeds) -> bool:
         if gv > sv + 0.05 and g.get("fall_rate", 1.0) <= s.get("fall_rate", 0.0):
             return True
     return False
+
+
+def snapshot_probe(cfg: Grow) -> SpeedProbe | None:
+    """The probe a growth run prints at each snapshot (`train.grow.Snapshots`): the speed reached at the run's
+    running target (`config.grow.running_target`, cmd 2.0 at the default --max-speed 2.2); None with
+    --no-snapshot-probe."""
+    return SpeedProbe(cfg.env.robot, running_target(cfg.env.max_speed)) if cfg.snapshot_probe else None
+
+
+class SpeedProbe:
+    """Forward speed and falls of a policy file at one commanded speed: 4 envs, 6 s, no randomisation (~1 s on
+    one core). A glance for the progress line; the learning-speed yardstick is the measurement."""
+
+    def __init__(self, robot: str, speed: float):
+        self.cfg = SweepConfig(robot=robot, speeds=(speed,), envs_per_speed=4, seconds=6.0, warmup_s=2.0,
+                               randomization=False, nthread=1)
+        self.env = None
+
+    def __call__(self, path: Path) -> str:
+        from gaitspan.eval.sweep import run_sweep, sweep_env
+        from gaitspan.policies.loading import load_policy
+
+        self.env = self.env or sweep_env(self.cfg)
+        policy = load_policy(path, self.env)
+        (speed, m), = run_sweep(policy, self.cfg, self.env, progress=False)["metrics"].items()
+        return f"{m['mean_forward_velocity']:.2f} m/s at cmd {speed:g} ({m['fall_rate']:.0%} falls, 4 envs, 6 s)"

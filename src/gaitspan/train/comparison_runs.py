@@ -35,7 +35,7 @@ from gaitspan.train.baselines import (
     train_scratch,
     train_scratch_residual,
 )
-from gaitspan.train.grow import grow_command
+from gaitspan.train.grow import SnapshotProbe, grow_command
 
 
 class CompareError(GaitSpanError, ValueError):
@@ -140,8 +140,9 @@ def check_seed(cfg: Compare) -> Path | None:
     return path
 
 
-def train_method(cfg: Compare, method: str, repeat: int = 0) -> dict:
-    """Train one method's repeat unless its budget is spent; {'policy', 'status'}."""
+def train_method(cfg: Compare, method: str, repeat: int = 0, probe: SnapshotProbe | None = None) -> dict:
+    """Train one method's repeat unless its budget is spent; {'policy', 'status'}. ``probe``: a growth run's
+    snapshot probe (`train.grow.run_grow`; the baselines take none)."""
     if method == "seed":
         return {"policy": seed_policy_path(cfg), "status": "frozen seed (evaluated only)"}
     out = run_dir(cfg, method, repeat)
@@ -152,17 +153,17 @@ def train_method(cfg: Compare, method: str, repeat: int = 0) -> dict:
         return {"policy": policy, "status": "skipped (budget spent)"}
     try:
         with folder_lock(out):  # a second compare process trains other methods (or repeats) meanwhile
-            return _train_locked(cfg, method, repeat, policy)
+            return _train_locked(cfg, method, repeat, policy, probe)
     except FolderLockedError:
         return {"policy": None, "status": "skipped (another process is training it)"}
 
 
-def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path) -> dict:
+def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path, probe: SnapshotProbe | None) -> dict:
     grow = training_config(cfg, method, repeat)
     out = grow.out
     start = time.perf_counter()
     if method in GROW_FLAGS:
-        code = grow_command(grow)
+        code = grow_command(grow, probe)
     elif method == "amp":
         from gaitspan.train.amp import AMPConfig, train_amp
 

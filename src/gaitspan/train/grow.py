@@ -5,6 +5,10 @@ whole reward), the composed actor around the seed, the coefficient anchor (`trai
 (FastSAC or PPO), trains, and writes the deployable policy. The config is `gaitspan.config.grow.Grow` (light, for
 the CLI): its parts give the env, actor and learner configs built here (`Grow.env_config`, `Grow.actor_config`,
 `Grow.learner`).
+
+Training sits below evaluation and imports none of it: what `gaitspan grow` prints about a policy file (the speed
+each snapshot reaches, the closing table of grown vs seed) is `gaitspan.eval.summary`'s, and the command puts the
+two together (`gaitspan.cli.grow`): the snapshot probe comes in as ``probe``.
 """
 
 from __future__ import annotations
@@ -12,12 +16,13 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
 from gaitspan.config.env import EnvConfig
-from gaitspan.config.grow import Grow, running_target, summary_speeds
+from gaitspan.config.grow import Grow
 from gaitspan.errors import GaitSpanError
 from gaitspan.envs.growth_env import GrowthEnv
 from gaitspan.envs.locomotion import LocomotionEnv
@@ -52,31 +57,36 @@ def runner_class(algo: str) -> type:
     return OffPolicyRunner
 
 
-def grow_command(cfg: Grow) -> int:
-    """`gaitspan grow` with ``cfg`` as parsed, its backend settled (`gaitspan.cli.settled_backend`): prints the
-    preset's notes (`Grow.preset_notes`), then `run_grow(cfg.resolved())`; returns its exit code."""
+SnapshotProbe = Callable[[Path], str]  # a snapshot's policy file -> the line printed beside it
+
+
+def grow_command(cfg: Grow, probe: SnapshotProbe | None = None) -> int:
+    """The training of `gaitspan grow` with ``cfg`` as parsed, its backend settled (`gaitspan.cli.settled_backend`):
+    prints the preset's notes (`Grow.preset_notes`), then `run_grow(cfg.resolved(), probe)`; returns its exit
+    code."""
     for note in cfg.preset_notes():
         log.info(note)
-    return run_grow(cfg.resolved())
+    return run_grow(cfg.resolved(), probe)
 
 
-def run_grow(cfg: Grow) -> int:
+def run_grow(cfg: Grow, probe: SnapshotProbe | None = None) -> int:
     """Train with a resolved config (backend settled, `gaitspan.cli.settled_backend`; budget filled, `Grow.resolved`)
     and write OUT/policy.pt; returns the exit code: 0, 1 if the NaN guard stopped the run, 130 if it was
-    interrupted (checkpoint and policy saved)."""
+    interrupted (checkpoint and policy saved). ``probe``: called on each periodic snapshot, its line printed
+    (`gaitspan.eval.summary.snapshot_probe`); None prints nothing."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
     actor_cfg = cfg.actor_config()
     loco = LocomotionEnv(rank_env_config(cfg, actor_cfg.wave_scales))
-    seed_path = seed_file(cfg.seed_policy, loco)
+    seed_path = seed_file(cfg.seed_policy, cfg.env.robot)
     seed = load_seed(seed_path, loco)
     observe_seed_scales(loco, actor_cfg, seed)
     actor = GaitSpanActor(seed, loco.layout, loco.num_obs, loco.num_actions, actor_cfg)
     env = GrowthEnv(loco, actor, cfg.anchor)  # seed waves + the reward r_task + lambda_H r_H-SLIP - lambda_SA L_SA
     run_cfg = RunConfig(steps=cfg.steps, seconds=cfg.seconds, seed=cfg.seed, resume=cfg.resume,
                         checkpoint_every_minutes=cfg.checkpoint_minutes, progress_bar=cfg.progress)
-    snapshots = Snapshots(cfg, actor, seed_path)
+    snapshots = Snapshots(cfg, actor, seed_path, probe)
     # The coefficient anchor is an actor loss: it acts on the memory's parameters, not through the reward.
     anchor = CoefficientAnchorLoss(actor, cfg.anchor)
     runner = runner_cls(env, agent_cfg, run_cfg, cfg.out, actor=actor, auxiliary_loss=anchor, callbacks=[snapshots],
@@ -93,11 +103,6 @@ def run_grow(cfg: Grow) -> int:
     print(f"grown policy: {path}")
     if result.status == "interrupted":  # Ctrl-C: checkpoint and policy saved; --resume continues the run
         return 130
-    if cfg.summary:
-        from gaitspan.eval.summary import grow_summary
-
-        print(grow_summary(cfg.env.robot, path, seed_path, speeds=summary_speeds(cfg.env.max_speed),
-                           threads=max(cfg.env.threads, 1)))
     return 0
 
 
@@ -119,16 +124,16 @@ def released_seed(robot: str) -> Path:
     return find_asset(rel)
 
 
-def seed_file(path: Path | None, env: LocomotionEnv) -> Path:
-    """``path``, or the robot's released seed when it is None (`released_seed`)."""
-    return Path(path) if path is not None else released_seed(env.spec.name)
+def seed_file(path: Path | None, robot: str) -> Path:
+    """``path``, or ``robot``'s released seed when it is None (`released_seed`)."""
+    return Path(path) if path is not None else released_seed(robot)
 
 
 def load_seed(path: Path | None, env: LocomotionEnv) -> SeedPolicy | GrownSeed:
     """The frozen seed from ``path`` (.onnx, a project seed .pt, or a grown policy.pt, which is frozen whole as the
     seed of a new stage; None: the released one), checked to drive ``env``'s joints. A grown policy's ONNX export is
     refused in one line naming its .pt (`onnx_mlp.GrownOnnxPolicyError`)."""
-    path = seed_file(path, env)
+    path = seed_file(path, env.spec.name)
     if path.suffix == ".onnx":
         seed = SeedPolicy.from_onnx(path, layout=env.layout)
     elif is_grown_policy_file(path):
@@ -183,14 +188,13 @@ def _train_entry(runner) -> dict:
 
 class Snapshots:
     """Writes OUT/snapshots/step_N.pt every `snapshot_minutes` of training (for benchmarks/learning_speed.py), and
-    prints the speed the snapshot reaches at the run's running target (`SpeedProbe` at `config.grow.running_target`,
-    cmd 2.0 at the default --max-speed 2.2), so growth shows while it happens."""
+    prints ``probe``'s line for it (`gaitspan grow`'s: the speed the snapshot reaches at the run's running target,
+    `gaitspan.eval.summary.SpeedProbe`), so growth shows while it happens."""
 
-    def __init__(self, cfg: Grow, actor: GaitSpanActor, seed_path: Path):
-        self.out, self.actor, self.seed_path = cfg.out, actor, seed_path
+    def __init__(self, cfg: Grow, actor: GaitSpanActor, seed_path: Path, probe: SnapshotProbe | None = None):
+        self.out, self.actor, self.seed_path, self.probe = cfg.out, actor, seed_path, probe
         self.every_s = 60.0 * cfg.snapshot_minutes
         self.last = time.perf_counter()
-        self.probe = SpeedProbe(cfg.env.robot, running_target(cfg.env.max_speed)) if cfg.snapshot_probe else None
 
     def __call__(self, runner, force: bool = False) -> None:
         if not ddp.is_main() or (self.every_s <= 0 and not force):
@@ -208,24 +212,3 @@ class Snapshots:
             tqdm.write(f"[grow] {entry['wall_clock_s'] / 3600:.2f} h, {entry['env_steps'] / 1e6:.1f} M env steps: "
                        f"{self.probe(path)}")
         self.last = time.perf_counter()  # the probe's seconds do not shorten the next interval
-
-
-class SpeedProbe:
-    """Forward speed and falls of a policy file at one commanded speed: 4 envs, 6 s, no randomisation (~1 s on
-    one core). A glance for the progress line; the learning-speed yardstick is the measurement."""
-
-    def __init__(self, robot: str, speed: float):
-        from gaitspan.config.eval import SweepConfig
-
-        self.cfg = SweepConfig(robot=robot, speeds=(speed,), envs_per_speed=4, seconds=6.0, warmup_s=2.0,
-                               randomization=False, nthread=1)
-        self.env = None
-
-    def __call__(self, path: Path) -> str:
-        from gaitspan.eval.sweep import run_sweep, sweep_env
-        from gaitspan.policies.loading import load_policy
-
-        self.env = self.env or sweep_env(self.cfg)
-        policy = load_policy(path, self.env)
-        (speed, m), = run_sweep(policy, self.cfg, self.env, progress=False)["metrics"].items()
-        return f"{m['mean_forward_velocity']:.2f} m/s at cmd {speed:g} ({m['fall_rate']:.0%} falls, 4 envs, 6 s)"
