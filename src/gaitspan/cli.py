@@ -591,10 +591,10 @@ def check_seed_first(cmd) -> None:
 
 def grow(cmd: Grow) -> int:
     """`gaitspan grow`: --backend auto settled (`settled_backend`, its note printed), the training
-    (`gaitspan.train.grow.grow_command`, printing the speed each snapshot reaches: `gaitspan.eval.summary.
-    snapshot_probe`), then, after a finished run and unless --no-summary, the closing table of the grown policy
-    against its seed (`gaitspan.eval.summary.grow_summary`). Training sits below evaluation and imports none of it,
-    so the command puts the two together. Returns the training's exit code."""
+    (`gaitspan.train.grow.grow_command`, printing the speed each snapshot reaches:
+    `gaitspan.eval.summary.snapshot_probe`), then, after a finished run and unless --no-summary, the closing table
+    of the grown policy against its seed (`gaitspan.eval.summary.grow_summary`). Training sits below evaluation and
+    imports none of it, so the command puts the two together. Returns the training's exit code."""
     from gaitspan.eval.summary import grow_summary, snapshot_probe
     from gaitspan.train import distributed as ddp
     from gaitspan.train.grow import grow_command, seed_file
