@@ -25,7 +25,7 @@ layer is that of its first name below ``gaitspan``):
     4  policies, algos                                          actors, seeds, learners
     5  train                                                    runners, growth, baselines, checkpoints
     6  eval                                                     sweeps, metrics, figures, reports
-    7  cli, __main__                                            the command: parsing and dispatch
+    7  cli, commands, __main__                                  the command: parsing, dispatch, its checks and runs
 
 Imports within one layer (robots <-> sim, rewards <-> envs, policies <-> algos) are not upward; cycles among
 them are still cycles. Counts are printed first, then the offending edges as ``importer -> imported (line)``.
@@ -48,7 +48,7 @@ LAYERS: dict[str, int] = {
     "policies": 4, "algos": 4,
     "train": 5,
     "eval": 6,
-    "cli": 7, "__main__": 7,
+    "cli": 7, "commands": 7, "__main__": 7,
 }
 MODULE, FUNCTION, TYPE_ONLY = "module", "function", "type-only"
 MAX_CYCLES_PER_COMPONENT = 50

@@ -21,6 +21,10 @@ class ConfigError(GaitSpanError, ValueError):
     parsing as a usage error, the same way)."""
 
 
+class UsageError(GaitSpanError, ValueError):
+    """An option value no run can use (`gaitspan.commands.checks`; an --out holding results, without --overwrite)."""
+
+
 class ObservationSizeError(GaitSpanError, ValueError):
     """The observation width does not match what the policy was trained on."""
 

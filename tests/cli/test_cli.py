@@ -12,8 +12,14 @@ from pathlib import Path
 import pytest
 
 from gaitspan import cli
+from gaitspan.commands.checks import check_options, options
+from gaitspan.commands.error_lines import usage_error_line
+from gaitspan.commands.evaluation import Eval, Report, results_path
 from gaitspan.config.eval import ReportConfig, SweepConfig
+from gaitspan.config.grow import Grow
 from gaitspan.config.robots import ROBOT_NAMES
+from gaitspan.config.train_seed import TrainSeed
+from gaitspan.errors import UsageError
 
 HEAVY = ("torch", "mujoco", "numpy", "onnx", "matplotlib")
 
@@ -56,16 +62,16 @@ def test_robot_names_are_the_robots():
 
 
 def test_options_are_named_alike_in_every_command():
-    eval_opts = cli.options(cli.Eval(policy=("p",)))
-    report_opts = cli.options(cli.Report(policy=("p",)))
+    eval_opts = options(Eval(policy=("p",)))
+    report_opts = options(Report(policy=("p",)))
     shared = {"--robot", "--speeds", "--envs", "--seconds", "--warmup", "--threads", "--seed", "--randomization",
               "--sim2sim", "--terrains", "--progress", "--out"}
     assert shared <= set(eval_opts) and shared <= set(report_opts)
     assert isinstance(eval_opts["--sim2sim"], tuple) and isinstance(report_opts["--sim2sim"], tuple)
     assert report_opts["--envs"] == 4 and eval_opts["--envs"] == 8  # the same knob, each command's default
-    seed_opts = cli.options(cli.TrainSeed())
+    seed_opts = options(TrainSeed())
     assert {"--envs", "--threads", "--torch-threads", "--seed"} <= set(seed_opts)
-    grow_opts = cli.options(cli.Grow())
+    grow_opts = options(Grow())
     assert {"--envs", "--threads", "--torch-threads", "--seed", "--seed-policy"} <= set(grow_opts)
     assert "--anchor.lambda-sa" in grow_opts  # a nested config keeps its prefix
 
@@ -73,28 +79,28 @@ def test_options_are_named_alike_in_every_command():
 def test_check_options_accepts_defaults_and_rejects_what_no_run_can_use(tmp_path):
     policy = tmp_path / "p.onnx"
     policy.write_bytes(b"")
-    cli.check_options(cli.Eval(policy=(str(policy),)))
-    cli.check_options(cli.Report(policy=(f"seed={policy}",)))
-    cli.check_options(cli.Eval(policy=(str(policy),), sweep=SweepConfig(seconds=5.02, warmup_s=5.0)))
+    check_options(Eval(policy=(str(policy),)))
+    check_options(Report(policy=(f"seed={policy}",)))
+    check_options(Eval(policy=(str(policy),), sweep=SweepConfig(seconds=5.02, warmup_s=5.0)))
     bad = [
-        (cli.Eval(policy=(str(policy),), sweep=SweepConfig(envs_per_speed=0)), "--envs must be positive"),
-        (cli.Eval(policy=(str(policy),), sweep=SweepConfig(seconds=5.0)), "--seconds 5 leaves nothing"),
-        (cli.Eval(policy=(str(policy),), sweep=SweepConfig(speeds=())), "--speeds needs at least one"),
-        (cli.Report(policy=(str(policy),), report=ReportConfig(ramp_seconds=0.0)), "--ramp-seconds must be positive"),
-        (cli.Eval(policy=(f"a={tmp_path / 'missing.pt'}",)), "missing.pt"),
-        (cli.TrainSeed(threads=-1), "--threads must be 0 or more"),
-        (cli.TrainSeed(seconds=None, steps=None), "no budget"),
+        (Eval(policy=(str(policy),), sweep=SweepConfig(envs_per_speed=0)), "--envs must be positive"),
+        (Eval(policy=(str(policy),), sweep=SweepConfig(seconds=5.0)), "--seconds 5 leaves nothing"),
+        (Eval(policy=(str(policy),), sweep=SweepConfig(speeds=())), "--speeds needs at least one"),
+        (Report(policy=(str(policy),), report=ReportConfig(ramp_seconds=0.0)), "--ramp-seconds must be positive"),
+        (Eval(policy=(f"a={tmp_path / 'missing.pt'}",)), "missing.pt"),
+        (TrainSeed(threads=-1), "--threads must be 0 or more"),
+        (TrainSeed(seconds=None, steps=None), "no budget"),
     ]
     for cmd, message in bad:
-        with pytest.raises(cli.UsageError, match=re.escape(message)):
-            cli.check_options(cmd)
+        with pytest.raises(UsageError, match=re.escape(message)):
+            check_options(cmd)
 
 
 def results_dir(kind: str, out, policies, marker: str, overwrite: bool) -> Path:
-    """`cli.results_path`, created and checked writable, as eval and report make it before any work."""
+    """`commands.evaluation.results_path`, created and checked writable, as eval and report make it before any work."""
     from gaitspan.run_folder import ensure_writable
 
-    return ensure_writable(cli.results_path(kind, out, policies, marker, overwrite))
+    return ensure_writable(results_path(kind, out, policies, marker, overwrite))
 
 
 def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch):
@@ -124,7 +130,7 @@ def test_results_go_next_to_the_policy_and_never_overwrite(tmp_path, monkeypatch
     assert results_dir("eval", None, [("z", tracked)], "metrics.json", False).parent == Path("out")
     # an explicit --out holding results is kept unless --overwrite
     (first / "metrics.json").write_text("{}")
-    with pytest.raises(cli.UsageError, match="--overwrite"):
+    with pytest.raises(UsageError, match="--overwrite"):
         results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=False)
     assert results_dir("eval", first, [("grown", policy)], "metrics.json", overwrite=True) == first
 
@@ -159,8 +165,8 @@ def test_usage_error_box_becomes_one_line():
 │ ───────────────────────────────────────────────────────────────── │
 │ For full helptext, see gaitspan --help                            │
 ╰───────────────────────────────────────────────────────────────────╯"""
-    assert cli._usage_error_line(box) == "--envs: 'x' is not a whole number (see gaitspan --help)"
-    assert cli._usage_error_line(box, "eval") == "--envs: 'x' is not a whole number (see gaitspan eval --help)"
+    assert usage_error_line(box) == "--envs: 'x' is not a whole number (see gaitspan --help)"
+    assert usage_error_line(box, "eval") == "--envs: 'x' is not a whole number (see gaitspan eval --help)"
     # tyro lists every command's look-alike flags with their help: only this command's flag names are kept
     meant = """╭─ Unrecognized options ───────────────────────────────────────────────────────╮
 │ Unrecognized options: --speed, 0.5                                           │
@@ -181,9 +187,9 @@ def test_usage_error_box_becomes_one_line():
 │ ──────────────────────────────────────────────────────────────────────────── │
 │ For full helptext, run gaitspan --help                                       │
 ╰──────────────────────────────────────────────────────────────────────────────╯"""
-    assert cli._usage_error_line(meant, "eval") == ("Unrecognized options: --speed, 0.5. Perhaps you meant --seed or "
-                                                    "--speeds (see gaitspan eval --help)")
-    assert cli._usage_error_line(meant, "grow").endswith("Perhaps you meant --seed or --max-speed (see gaitspan grow --help)")
+    assert usage_error_line(meant, "eval") == ("Unrecognized options: --speed, 0.5. Perhaps you meant --seed or "
+                                               "--speeds (see gaitspan eval --help)")
+    assert usage_error_line(meant, "grow").endswith("Perhaps you meant --seed or --max-speed (see gaitspan grow --help)")
 
 
 def test_help_is_printed_and_exits_0(capsys):

@@ -9,9 +9,11 @@ import dataclasses
 import pytest
 import torch
 
+import gaitspan.commands.grow as command
 from gaitspan import cli
 from gaitspan.config.grow import PRESETS, Grow, current_flags, replaced
 from gaitspan.config.rewards import GateConfig
+from gaitspan.log import show_messages
 
 
 def grow(*args: str) -> Grow:
@@ -87,9 +89,9 @@ def test_one_gate_for_the_reward_the_actor_and_the_baselines():
 
 @pytest.mark.parametrize("code", [0, 1, 130])
 def test_grow_trains_with_the_snapshot_probe_then_prints_the_closing_summary(code, tmp_path, monkeypatch, capsys):
-    """`gaitspan grow` (`cli.grow`) hands training the speed probe at the running target (cmd 2.8 at --max-speed 3)
-    and, after a finished run only, prints grown vs seed at the summary speeds; --no-summary / --no-snapshot-probe
-    drop each. Training itself is stubbed: what is checked is what the command puts together."""
+    """`gaitspan grow` (`commands.grow.grow`) hands training the speed probe at the running target (cmd 2.8 at
+    --max-speed 3) and, after a finished run only, prints grown vs seed at the summary speeds; --no-summary /
+    --no-snapshot-probe drop each. Training itself is stubbed: what is checked is what the command puts together."""
     import gaitspan.eval.summary as summary
     import gaitspan.train.grow as train_grow
     from gaitspan.sim import backends
@@ -107,16 +109,16 @@ def test_grow_trains_with_the_snapshot_probe_then_prints_the_closing_summary(cod
     monkeypatch.setattr(summary, "grow_summary", fake_summary)
     seed = tmp_path / "seed.onnx"
     args = ("--max-speed", "3", "--threads", "2", "--seed-policy", str(seed), "--out", str(tmp_path / "run"))
-    assert cli.grow(grow(*args)) == code
+    assert command.grow(grow(*args)) == code
     assert isinstance(seen["probe"], summary.SpeedProbe) and seen["probe"].cfg.speeds == (2.8,)
     printed = capsys.readouterr().out
     expected = f"summary g1_29dof {tmp_path / 'run' / 'policy.pt'} {seed} (0.5, 1.0, 1.5, 2.0, 2.5, 2.8) 2"
     assert (expected in printed) == (code == 0)
-    assert cli.grow(grow(*args, "--no-summary", "--no-snapshot-probe")) == code
+    assert command.grow(grow(*args, "--no-summary", "--no-snapshot-probe")) == code
     assert seen["probe"] is None and "summary" not in capsys.readouterr().out
     # --backend auto reaches training settled, after its note
     monkeypatch.setattr(backends, "auto_backend", lambda: ("cpu", "torch sees no CUDA GPU"))
-    cli.show_messages()
-    cli.grow(grow("--preset", "paper", *args, "--no-summary"))
+    show_messages()
+    command.grow(grow("--preset", "paper", *args, "--no-summary"))
     assert seen["cfg"].env.backend == "cpu"
     assert "note: --preset paper: torch sees no CUDA GPU" in capsys.readouterr().out

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from gaitspan import cli
+from gaitspan.commands.checks import check_options
 from gaitspan.config.eval import QUICK_REPORT, REPORT_SPEEDS, ReportConfig, SweepConfig
 from gaitspan.eval.plan import REPORT_SIM_RATE, VARIANT_TIMESTEPS, report_env_seconds, report_parts, report_plan
 
@@ -63,9 +64,9 @@ def test_report_quick_on_the_command_line(tmp_path):
     cmd = cli.parse(["report", "--policy", str(policy), "--quick", "--envs", "8"])
     resolved = cmd.resolved().report
     assert resolved.quick and resolved.sweep.envs_per_speed == 8 and resolved.sweep.seconds == QUICK_REPORT["seconds"]
-    cli.check_options(cmd)  # quick's 8 s rollouts against its own 3 s warm-up, not the full report's 5 s
+    check_options(cmd)  # quick's 8 s rollouts against its own 3 s warm-up, not the full report's 5 s
     cmd = cli.parse(["report", "--policy", str(policy), "--quick", "--seconds", "4"])
-    cli.check_options(cmd)
+    check_options(cmd)
 
 
 def test_the_plan_is_printed_before_any_rollout(tmp_path, monkeypatch, capsys):

@@ -9,6 +9,8 @@ import re
 import pytest
 
 from gaitspan import cli
+from gaitspan.commands.checks import check_options, options
+from gaitspan.commands.grow import settled_backend
 from gaitspan.config.grow import CPU_SECONDS, PAPER_ITERATIONS, PRESETS, Grow, preset_budget, replaced
 from gaitspan.config.robots import ROBOT_NAMES
 from gaitspan.errors import ConfigError
@@ -36,7 +38,7 @@ def test_grow_with_no_options_is_todays_cpu_run():
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_the_paper_preset_trains_each_robot_for_the_papers_iterations(robot, monkeypatch):
     monkeypatch.setattr(backends, "auto_backend", lambda: ("warp", None))
-    settled, backend_note = cli.settled_backend(grow("--preset", "paper", "--robot", robot))
+    settled, backend_note = settled_backend(grow("--preset", "paper", "--robot", robot))
     assert backend_note is None
     cfg = settled.resolved()
     expected = {"g1": 50_000, "t1": 100_000, "k1": 100_000}[robot.split("_")[0]]
@@ -48,13 +50,13 @@ def test_the_paper_preset_trains_each_robot_for_the_papers_iterations(robot, mon
     assert notes == [f"note: --preset paper: {expected:,} steps of 4096 envs, the paper's "
                      f"{robot.split('_')[0].upper()} training iterations (--seconds or --steps to change)"]
     monkeypatch.setattr(backends, "require_backend", lambda backend: None)  # as on a machine with MuJoCo Warp
-    cli.check_options(grow("--preset", "paper", "--robot", robot))  # a budget, a backend, envs that fit in memory
+    check_options(grow("--preset", "paper", "--robot", robot))  # a budget, a backend, envs that fit in memory
 
 
 def test_without_cuda_the_paper_preset_says_it_runs_on_the_cpu(monkeypatch):
     monkeypatch.setattr(backends, "auto_backend", lambda: ("cpu", "torch sees no CUDA GPU"))
     assert grow("--preset", "paper").resolved().env.backend == "auto"  # the config holds what was asked for
-    settled, backend_note = cli.settled_backend(grow("--preset", "paper"))
+    settled, backend_note = settled_backend(grow("--preset", "paper"))
     cfg = settled.resolved()
     assert cfg.env.backend == "cpu" and cfg.env.terrain == "mixed"
     assert backend_note.startswith("note: --preset paper: torch sees no CUDA GPU, so the physics runs on the CPU "
@@ -65,9 +67,9 @@ def test_without_cuda_the_paper_preset_says_it_runs_on_the_cpu(monkeypatch):
     given = grow("--preset", "paper", "--backend", "cpu", "--terrain", "flat", "--seconds", "60", "--envs", "8")
     resolved = given.resolved()
     assert (resolved.env.backend, resolved.env.terrain, resolved.steps, resolved.env.envs) == ("cpu", "flat", None, 8)
-    assert given.preset_notes() == [] and cli.settled_backend(given) == (given, None)
+    assert given.preset_notes() == [] and settled_backend(given) == (given, None)
     assert grow("--preset", "paper", "--backend", "warp").resolved().env.backend == "warp"  # require_backend checks
-    cli.check_options(grow("--preset", "paper"))  # no "no budget" error: the paper's steps are the budget
+    check_options(grow("--preset", "paper"))  # no "no budget" error: the paper's steps are the budget
 
 
 def test_auto_backend_names_why_not(monkeypatch):
@@ -92,7 +94,7 @@ def test_budgets_and_help_say_the_papers_values(capsys):
 def test_help_shows_the_presets_own_values(preset, capsys, help_entries):
     """`--preset X --help` gives X's value as the default of every option the two presets set differently."""
     other = "paper" if preset == "cpu" else "cpu"
-    ours, theirs = cli.options(PRESETS[preset]), cli.options(PRESETS[other])
+    ours, theirs = options(PRESETS[preset]), options(PRESETS[other])
     differing = {flag: value for flag, value in ours.items() if theirs[flag] != value}
     assert {"--algo", "--envs", "--backend", "--terrain", "--feet-phase", "--residual-range", "--fastsac.actor-lr",
             "--fastsac.actor-warmup-updates", "--ppo.actor-hidden-dims"} <= set(differing)

@@ -100,10 +100,10 @@ def parse_grow(line: str):
 def grow_configs(cfg) -> dict:
     """What a run of ``cfg`` (as parsed) trains with: its run, env, reward, anchor, actor and learner configs, and
     the notes it prints first."""
-    from gaitspan.cli import settled_backend
+    from gaitspan.commands.grow import settled_backend
     from gaitspan.train.grow import rank_env_config, runner_class
 
-    cfg, backend_note = settled_backend(cfg)  # as `gaitspan grow` runs it (gaitspan.cli.dispatch)
+    cfg, backend_note = settled_backend(cfg)  # as `gaitspan grow` runs it (gaitspan.commands.grow.grow)
     notes = ([backend_note] if backend_note is not None else []) + cfg.preset_notes()
     cfg = cfg.resolved()
     agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)

@@ -201,7 +201,7 @@ class Grow:
         env = self.env
         if env.backend == "auto":
             raise ConfigError("--backend auto is settled by the command before an env is built "
-                              "(gaitspan.cli.settled_backend): give cpu or warp here")
+                              "(gaitspan.commands.grow.settled_backend): give cpu or warp here")
         cfg = EnvConfig(robot=env.robot, num_envs=env.envs, nthread=env.threads, seed=self.seed, backend=env.backend,
                         device=env.device, terrain=env.terrain, commands=CommandConfig.growth(env.max_speed),
                         rewards=self.task_rewards(), wave_scales=tuple(wave_scales))
@@ -224,15 +224,15 @@ class Grow:
 
     def resolved(self) -> Grow:
         """This config with, where no budget is given, the preset's (`preset_budget`). --backend auto is not
-        settled here: what it means depends on the machine, which the command asks (`gaitspan.cli.settled_backend`)
-        before anything reads this config."""
+        settled here: what it means depends on the machine, which the command asks
+        (`gaitspan.commands.grow.settled_backend`) before anything reads this config."""
         if self.seconds is None and self.steps is None:
             return dataclasses.replace(self, **preset_budget(self.preset, self.env.robot))
         return self
 
     def preset_notes(self) -> list[str]:
         """What the preset chose that a user may not expect, printed before the run: the paper's budget (auto's
-        fall-back to the CPU backend is noted where auto is settled, `gaitspan.cli.settled_backend`)."""
+        fall-back to the CPU backend is noted where auto is settled, `gaitspan.commands.grow.settled_backend`)."""
         cfg, notes = self.resolved(), []
         if self.seconds is None and self.steps is None and self.preset == "paper":
             family = cfg.env.robot.split("_")[0].upper()

@@ -1,6 +1,7 @@
 """What `gaitspan grow` prints about its policy files: the speed each snapshot reaches while it trains
 (`snapshot_probe`), and the closing summary, the grown policy against its seed on one quick sweep and what to run
-next (`grow_summary`). Training imports no evaluation; the command hands these to the run (`gaitspan.cli.grow`)."""
+next (`grow_summary`). Training imports no evaluation; the command hands these to the run
+(`gaitspan.commands.grow.grow`)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Whether a physics backend can run here, asked before any env is built: light (finds modules, imports none).
 
-`gaitspan.cli.check_options` asks it for every command with a ``--backend`` (grow, train-seed, compare, eval),
-so ``--backend warp`` without MuJoCo Warp ends with one line instead of an ImportError deep in the env.
+`gaitspan.commands.checks.check_options` asks it for every command with a ``--backend`` (grow, train-seed, compare,
+eval), so ``--backend warp`` without MuJoCo Warp ends with one line instead of an ImportError deep in the env.
 """
 
 from __future__ import annotations

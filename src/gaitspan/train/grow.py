@@ -8,7 +8,7 @@ the CLI): its parts give the env, actor and learner configs built here (`Grow.en
 
 Training sits below evaluation and imports none of it: what `gaitspan grow` prints about a policy file (the speed
 each snapshot reaches, the closing table of grown vs seed) is `gaitspan.eval.summary`'s, and the command puts the
-two together (`gaitspan.cli.grow`): the snapshot probe comes in as ``probe``.
+two together (`gaitspan.commands.grow.grow`): the snapshot probe comes in as ``probe``.
 """
 
 from __future__ import annotations
@@ -61,17 +61,17 @@ SnapshotProbe = Callable[[Path], str]  # a snapshot's policy file -> the line pr
 
 
 def grow_command(cfg: Grow, probe: SnapshotProbe | None = None) -> int:
-    """The training of `gaitspan grow` with ``cfg`` as parsed, its backend settled (`gaitspan.cli.settled_backend`):
-    prints the preset's notes (`Grow.preset_notes`), then `run_grow(cfg.resolved(), probe)`; returns its exit
-    code."""
+    """The training of `gaitspan grow` with ``cfg`` as parsed, its backend settled
+    (`gaitspan.commands.grow.settled_backend`): prints the preset's notes (`Grow.preset_notes`), then
+    `run_grow(cfg.resolved(), probe)`; returns its exit code."""
     for note in cfg.preset_notes():
         log.info(note)
     return run_grow(cfg.resolved(), probe)
 
 
 def run_grow(cfg: Grow, probe: SnapshotProbe | None = None) -> int:
-    """Train with a resolved config (backend settled, `gaitspan.cli.settled_backend`; budget filled, `Grow.resolved`)
-    and write OUT/policy.pt; returns the exit code: 0, 1 if the NaN guard stopped the run, 130 if it was
+    """Train with a resolved config (backend settled, `gaitspan.commands.grow.settled_backend`; budget filled,
+    `Grow.resolved`) and write OUT/policy.pt; returns the exit code: 0, 1 if the NaN guard stopped the run, 130 if it was
     interrupted (checkpoint and policy saved). ``probe``: called on each periodic snapshot, its line printed
     (`gaitspan.eval.summary.snapshot_probe`); None prints nothing."""
     if cfg.torch_threads:
