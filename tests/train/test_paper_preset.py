@@ -26,10 +26,12 @@ def test_grow_with_no_options_is_todays_cpu_run():
     assert grow() == Grow() == PRESETS["cpu"]
     cfg = grow().resolved()
     assert (cfg.preset, cfg.algo, cfg.env.envs, cfg.env.backend, cfg.env.terrain, cfg.seconds, cfg.steps) == (
-        "cpu", "ppo", 256, "cpu", "flat", 300.0, None)
+        "cpu", "ppo", 256, "cpu", "flat", 14400.0, None)
     assert (cfg.actor.residual_range, cfg.actor.residual_range_run, cfg.fastsac.actor_warmup_updates,
             cfg.rewards.feet_phase) == (0.5, 1.5, 300, "walking")
-    assert grow().preset_notes() == []
+    assert grow().preset_notes() == ["note: --preset cpu: 4 h, its measured time to run on 2 cores "
+                                     "(--seconds 300 for a 5-minute look; Ctrl-C saves, --resume continues)"]
+    assert grow("--seconds", "300").preset_notes() == []
     # a budget given alone is the only budget (compare passes --steps alone to every method)
     assert (grow("--steps", "10").resolved().seconds, grow("--seconds", "60").resolved().steps) == (None, None)
     assert replaced(Grow(), {"steps": 10}).resolved().seconds is None

@@ -9,7 +9,7 @@ A preset is a whole `Grow` (`PRESETS`): `--preset` picks the instance every othe
 that preset's values. The env, rewards and actor options keep the flags they had before the parts existed (--robot,
 --envs, --variant, ...); the learners' are --ppo.* / --fastsac.*, and their older flat spellings still parse
 (`LEGACY_FLAGS`: run folders' config.json commands are replayed by --resume). The budget alone stays open: with
-neither --seconds nor --steps, the preset's (`preset_budget`: cpu 300 s, paper the paper's iterations as steps).
+neither --seconds nor --steps, the preset's (`preset_budget`: cpu 4 h, paper the paper's iterations as steps).
 """
 
 from __future__ import annotations
@@ -35,7 +35,10 @@ HSlipLevel = Literal["global", "upper", "lower"]
 # The paper's training iterations per robot (Appendix, "Robot-specific configurations": T1 100K, K1 100K, G1 50K).
 # One FastSAC iteration is one step of every parallel env (with its updates), so they are --steps here.
 PAPER_ITERATIONS: dict[str, int] = {"g1": 50_000, "t1": 100_000, "k1": 100_000}
-CPU_SECONDS = 300.0  # the cpu preset's budget: the README's 5-minute quick look
+# The cpu preset's budget: its measured time-to-run on 2 cores. Three RNG seeds of the README's command met the
+# running target (32 envs x 20 s, walking check included) at 2.61, 3.88 and 4.00 h, two runs sharing the cores
+# (zoo/learning_speed/time_to_run.json). `--seconds 300` is the quick look.
+CPU_SECONDS = 14400.0
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,7 @@ class Grow:
     paper is the paper's whole setup: FastSAC, 4096 envs, learning rates 3e-4, the warp backend where CUDA
     and MuJoCo Warp are present (else cpu, with a note), mixed terrain, the paper's iterations as the budget
     (G1 50,000 steps, T1 and K1 100,000) and the 1 rad action cap (kept; notes/DESIGN-NOTES.md, "The paper
-    preset, whole"). cpu: PPO, 256 envs, flat ground, 300 s, and the CPU-budget reward and residual options."""
+    preset, whole"). cpu: PPO, 256 envs, flat ground, 4 h (its time-to-run), and the CPU-budget reward and residual options."""
     seed_policy: Path | None = None
     """Seed policy (.onnx or a project seed .pt; or a grown policy.pt, frozen whole as the seed of a new growth
     stage, its R_seed the box it was trained on); default: the robot's released Holosoma seed."""
@@ -136,8 +139,8 @@ class Grow:
     (benchmarks/learning_speed.py)."""
     seconds: float | None = None
     """Wall-clock budget of the run, resumes included. With neither --seconds nor --steps, the preset's budget:
-    cpu 300 s (a quick look), paper the paper's iterations as --steps (G1 50,000, T1 and K1 100,000). With one of
-    them given, only that one."""
+    cpu 14,400 s (4 h: the measured time-to-run on 2 cores; --seconds 300 is a quick look), paper the paper's
+    iterations as --steps (G1 50,000, T1 and K1 100,000). With one of them given, only that one."""
     steps: int | None = None
     """Step budget of the run (vectorised env steps; one FastSAC iteration each), resumes included."""
     ablation: Literal["full", "gaitwave_only", "hslip_only"] = "full"
@@ -231,13 +234,16 @@ class Grow:
         return self
 
     def preset_notes(self) -> list[str]:
-        """What the preset chose that a user may not expect, printed before the run: the paper's budget (auto's
+        """What the preset chose that a user may not expect, printed before the run: either preset's budget (auto's
         fall-back to the CPU backend is noted where auto is settled, `gaitspan.commands.grow.settled_backend`)."""
         cfg, notes = self.resolved(), []
         if self.seconds is None and self.steps is None and self.preset == "paper":
             family = cfg.env.robot.split("_")[0].upper()
             notes.append(f"note: --preset paper: {cfg.steps:,} steps of {cfg.env.envs} envs, the paper's {family} "
                          "training iterations (--seconds or --steps to change)")
+        if self.seconds is None and self.steps is None and self.preset == "cpu":
+            notes.append(f"note: --preset cpu: {cfg.seconds / 3600:g} h, its measured time to run on 2 cores "
+                         "(--seconds 300 for a 5-minute look; Ctrl-C saves, --resume continues)")
         return notes
 
 
@@ -286,7 +292,7 @@ def summary_speeds(max_speed: float) -> tuple[float, ...]:
 
 
 def preset_budget(preset: str, robot: str) -> dict[str, Any]:
-    """The budget a run gets when given neither --seconds nor --steps: cpu 300 s of wall-clock; paper the
+    """The budget a run gets when given neither --seconds nor --steps: cpu 14,400 s of wall-clock (the time-to-run); paper the
     paper's iterations for the robot's family as env steps (G1 50,000, T1 and K1 100,000)."""
     if preset == "paper":
         return {"steps": PAPER_ITERATIONS[robot.split("_")[0]]}
