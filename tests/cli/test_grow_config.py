@@ -50,12 +50,30 @@ def test_other_arguments_pass_through_untouched():
     (["--hslip-levels"], "error: --hslip-levels needs at least one of global, upper, lower"),
     (["--ppo-symmetry", "sideways"], "error: --ppo-symmetry 'sideways': choose one of off, augment, loss, both"),
     (["--ppo.schedule", "cosine"], "error: invalid choice 'cosine' for argument '--ppo.schedule'"),
+    (["--task-disabled", "feet_orient"], "error: --task-disabled: no task term named feet_orient; the task terms are "
+     "tracking_lin_vel, tracking_ang_vel, feet_phase, ang_vel_pitch, orientation, base_height, original_pose, "
+     "action_rate, close_feet, feet_orientation, ankle_roll_action, alive, flight_time (see gaitspan grow --help)"),
+    (["--hslip-disabled", "alive"], "error: --hslip-disabled: no H-SLIP term named alive (alive is in the task "
+     "table); the H-SLIP terms are global_slip_comp, global_slip_reb, slip_up_comp,"),
+    (["--anchor.disabled", "temporal"], "error: --anchor.disabled: no SA term named temporal; the SA terms are "
+     "sa_seed_anchor, sa_residual, sa_self_similarity, sa_temporal (see gaitspan grow --help)"),
+    (["--ablation", "gaitwave_only", "--hslip-disabled", "touchdown"],
+     "error: --hslip-disabled: --ablation gaitwave_only has no H-SLIP terms to switch off"),
 ])
 def test_a_config_no_run_can_use_is_one_line_at_parse_time(args, message, tmp_path, run_gaitspan):
     done = run_gaitspan("grow", *args, "--out", str(tmp_path / "g"), cwd=tmp_path)
     err = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(err) == 1 and err[0].startswith(message), done.stderr
     assert "__tyro" not in err[0] and "Error parsing" not in err[0] and not (tmp_path / "g").exists()
+
+
+def test_terms_switched_off_by_name_reach_each_tables_config():
+    cfg = grow("--task-disabled", "feet_orientation", "alive", "--hslip-disabled", "touchdown",
+               "--anchor.disabled", "sa_temporal", "sa_residual")
+    rewards = cfg.env_config().rewards
+    assert rewards.disabled == ("feet_orientation", "alive") and rewards.hslip.disabled == ("touchdown",)
+    assert cfg.anchor.disabled == ("sa_temporal", "sa_residual")
+    assert grow().env_config().rewards.disabled == () and grow().anchor.disabled == ()
 
 
 def test_presets_are_whole_frozen_instances():

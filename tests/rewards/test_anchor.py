@@ -1,4 +1,5 @@
-"""Self-anchored regularization: each term on hand cases, the EMA prototypes, gradients."""
+"""Self-anchored regularization: each term on hand cases, the EMA prototypes, gradients, and the SA table's
+terms switched off and added in AnchorConfig alone."""
 
 import math
 
@@ -19,7 +20,9 @@ from gaitspan.rewards.anchor import (
     self_similarity_features,
     temporal_consistency,
 )
-from gaitspan.rewards.manager import RewardManager, dynamic_gate, regime_gates
+from gaitspan.errors import ConfigError
+from gaitspan.rewards.objective import SelfAnchorTerms
+from gaitspan.rewards.manager import RewardManager, RewardTerm, dynamic_gate, regime_gates
 
 BETA = torch.tensor([1.0, 0.25, 0.10, 0.05])
 
@@ -170,8 +173,40 @@ def test_a_term_is_switched_off_by_name():
     x, cfg = _inputs(), AnchorConfig()
     manager = RewardManager(sa_reward_terms(cfg, PhasePrototypes(16, 5)), 0.02, 3, disabled=("sa_temporal",))
     assert "sa_temporal" not in manager.terms and "sa_residual" in manager.terms
+    assert manager.disabled == ("sa_temporal",)
     with pytest.raises(KeyError, match="no reward term named sa_tempo"):
         RewardManager(sa_reward_terms(cfg, PhasePrototypes(16, 5)), 0.02, 3, disabled=("sa_tempo",))
+
+
+def _wave_overshoot(x: AnchorInputs) -> torch.Tensor:
+    """A term a user adds: sum of |a| beyond 0.5 rad (0 inside the band)."""
+    return torch.relu(x.actions.abs() - 0.5).sum(-1)
+
+
+def test_an_sa_term_added_and_one_switched_off_in_config_alone():
+    """What the growth env builds (`SelfAnchorTerms`) from an AnchorConfig with an extra term and a disabled one."""
+    x, n, d = _inputs(), 3, 4
+    cfg = AnchorConfig(lambda_sa=2.0, extra={"sa_overshoot": RewardTerm(_wave_overshoot, -0.3, "dyn")},
+                       disabled=("sa_temporal",))
+    step_state = {"dof_pos": torch.zeros(n, d), "dof_vel": torch.zeros(n, d), "projected_gravity": torch.zeros(n, 3),
+                  "gait_phase": torch.zeros(n, 2)}
+
+    def step(sa: SelfAnchorTerms) -> dict[str, torch.Tensor]:
+        return sa(x.actions, x.seed_actions, torch.zeros(n, d), x.alpha, x.g_dyn, step_state)
+
+    sa = SelfAnchorTerms(cfg, 0.02, n, d, torch.zeros(d))
+    terms = step(sa)
+    assert set(terms) == {"sa_seed_anchor", "sa_residual", "sa_self_similarity", "sa_overshoot"}
+    assert sa.manager.disabled == ("sa_temporal",)
+    # its weight is the reward's, times lambda_SA as the table's; gated by g_dyn = (0, 0.5, 1)
+    expected = -0.3 * 2.0 * 0.02 * torch.tensor([0.0, 0.5, 1.0]) * torch.relu(x.actions.abs() - 0.5).sum(-1)
+    assert torch.allclose(terms["sa_overshoot"], expected) and bool(expected[2] < 0)
+    assert torch.allclose(sa.manager.sums.sums["sa_overshoot"], expected)  # in the episode sums (rew_sa_overshoot)
+    off = step(SelfAnchorTerms(AnchorConfig(lambda_sa=2.0, extra=cfg.extra, disabled=("sa_overshoot",)), 0.02, n, d,
+                               torch.zeros(d)))
+    assert "sa_overshoot" not in off and "sa_temporal" in off
+    with pytest.raises(ConfigError, match="^extra SA terms sa_residual: already terms of the SA table"):
+        AnchorConfig(extra={"sa_residual": RewardTerm(_wave_overshoot, -0.3)})
 
 
 def test_sa_terms_are_differentiable_in_the_actions():

@@ -1,12 +1,22 @@
 """The reward manager: weight x dt x gate x term on hand cases, switches by name, episode sums, and a term
-added through config alone reaching the env's reward and its per-episode logs."""
+added through config alone reaching the env's reward and its per-episode logs; every table's config refuses an
+unknown name in one line (the growth env's SA table from config: tests/envs/test_growth_env_terms.py)."""
 
 import dataclasses
 
 import pytest
 import torch
 
-from gaitspan.config.rewards import GateConfig, TaskRewardConfig
+from gaitspan.config.rewards import (
+    HSLIP_TERM_NAMES,
+    SA_TERM_NAMES,
+    TASK_TERM_NAMES,
+    AnchorConfig,
+    GateConfig,
+    HSlipConfig,
+    TaskRewardConfig,
+)
+from gaitspan.errors import ConfigError
 from gaitspan.rewards.manager import RewardManager, RewardTerm, dynamic_gate, regime_gates
 
 
@@ -64,6 +74,34 @@ def test_a_term_added_through_config_alone_is_summed_and_logged():
         episode = info.get("episode", episode)
     assert bool(done.all()) and "rew_upright" in episode  # the runner writes episode/rew_upright to TensorBoard
     assert 0.4 * 5 * env.dt < episode["rew_upright"] <= 0.5 * 5 * env.dt + 1e-6
-    with pytest.raises(KeyError, match="clash"):
-        LocomotionEnv(EnvConfig(robot="g1_29dof", num_envs=1, rewards=dataclasses.replace(
-            rewards, extra={"alive": RewardTerm(_upright, 1.0)})))
+    with pytest.raises(ConfigError, match="^extra task terms alive: already terms of the task table"):
+        dataclasses.replace(rewards, extra={"alive": RewardTerm(_upright, 1.0)})  # refused before any env is built
+
+
+def test_the_config_knows_each_tables_names():
+    """The configs check `disabled` against name lists (no torch at config time): they are the declared terms."""
+    from gaitspan.rewards.anchor import PhasePrototypes, sa_reward_terms
+    from gaitspan.rewards.hslip import hslip_reward_terms
+    from gaitspan.rewards.task import reward_terms
+
+    assert tuple(reward_terms(TaskRewardConfig.general())) == TASK_TERM_NAMES
+    assert tuple(reward_terms(TaskRewardConfig())) == TASK_TERM_NAMES + HSLIP_TERM_NAMES
+    assert tuple(hslip_reward_terms(HSlipConfig())) == HSLIP_TERM_NAMES
+    assert tuple(sa_reward_terms(AnchorConfig(), PhasePrototypes(4, 3))) == SA_TERM_NAMES
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: TaskRewardConfig(disabled=("feet_orient",)), "TaskRewardConfig.disabled: no task term named feet_orient;"
+     " the task terms are tracking_lin_vel, tracking_ang_vel, feet_phase,"),
+    (lambda: HSlipConfig(disabled=("sa_temporal",)), "HSlipConfig.disabled: no H-SLIP term named sa_temporal "
+     "(sa_temporal is in the SA table); the H-SLIP terms are global_slip_comp,"),
+    (lambda: AnchorConfig(disabled=("temporal",)), "--anchor.disabled: no SA term named temporal; the SA terms are "
+     "sa_seed_anchor, sa_residual, sa_self_similarity, sa_temporal"),
+    (lambda: AnchorConfig(extra={"mine": RewardTerm(_upright, -1.0)}, disabled=("mine", "yours")),
+     "--anchor.disabled: no SA term named yours; the SA terms are sa_seed_anchor, sa_residual, sa_self_similarity, "
+     "sa_temporal, mine"),
+])
+def test_an_unknown_name_is_one_line_at_config_time(make, message):
+    with pytest.raises(ConfigError) as err:
+        make()
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)

@@ -6,7 +6,9 @@ from dataclasses import replace
 import pytest
 import torch
 
-from gaitspan.rewards.manager import dynamic_gate
+from gaitspan.config.rewards import HSlipConfig
+from gaitspan.errors import ConfigError
+from gaitspan.rewards.manager import RewardTerm, dynamic_gate
 from gaitspan.rewards.state import RewardState, yaw_from_quat
 from gaitspan.rewards.task import (
     TaskRewardConfig,
@@ -223,12 +225,44 @@ def test_the_flight_time_row_stays_without_hslip():
     assert torch.allclose(general["flight_time"], expected) and torch.equal(general["flight_time"], full["flight_time"])
 
 
-def test_a_term_is_switched_off_by_name():
+def test_a_term_is_switched_off_by_name_in_its_own_table():
     s = _busy_state()
-    _, terms = compute_reward(s, TaskRewardConfig(disabled=("touchdown", "alive")))
-    assert "touchdown" not in terms and "alive" not in terms and "global_slip_comp" in terms
-    with pytest.raises(KeyError, match="no reward term named touchdwn"):
-        compute_reward(s, TaskRewardConfig(disabled=("touchdwn",)))
+    _, full = compute_reward(s, TaskRewardConfig())
+    assert {"touchdown", "alive", "global_slip_comp", "tracking_lin_vel"} <= set(full)
+    cfg = TaskRewardConfig(disabled=("alive",), hslip=HSlipConfig(disabled=("touchdown",)))
+    reward, terms = compute_reward(s, cfg)
+    assert set(full) - set(terms) == {"touchdown", "alive"}
+    assert torch.allclose(reward, sum(full[name] for name in terms))
+    # An unknown name is one line at config time, naming the table's terms; another table's name says where it is.
+    with pytest.raises(ConfigError, match=r"^TaskRewardConfig.disabled: no task term named aliv; the task terms are "
+                                          r"tracking_lin_vel, .*, flight_time$"):
+        TaskRewardConfig(disabled=("aliv",))
+    with pytest.raises(ConfigError, match=r"no task term named touchdown \(touchdown is in the H-SLIP table\)"):
+        TaskRewardConfig(disabled=("touchdown",))
+    with pytest.raises(ConfigError, match=r"^HSlipConfig.disabled: no H-SLIP term named touchdwn; the H-SLIP terms "
+                                          r"are global_slip_comp, .*, stance_slip$"):
+        HSlipConfig(disabled=("touchdwn",))
+    # H-SLIP's names leave with H-SLIP: the general table (hslip None) or lambda_H 0 drops them, disabled or not.
+    _, general = compute_reward(s, replace(TaskRewardConfig.general(), disabled=("alive",)))
+    assert "alive" not in general and not any(name.startswith(("global_slip", "touchdown")) for name in general)
+    _, no_hslip = compute_reward(s, TaskRewardConfig(hslip=HSlipConfig(lambda_hslip=0.0, disabled=("touchdown",))))
+    assert set(no_hslip) == set(general) | {"alive"}
+
+
+def test_an_hslip_term_is_added_through_config_alone_times_lambda_h():
+    s = replace(_busy_state(), command=torch.tensor([[1.1, 0.0, 0.0], [2.0, 0.0, 0.0], [0.5, 0.0, 0.0]]))
+    lifted = RewardTerm(lambda state: state.base_height, 2.0, "dyn")  # a user's term: the root height, running only
+    cfg = TaskRewardConfig(hslip=HSlipConfig(lambda_hslip=0.5, extra={"root_height": lifted}))
+    reward, terms = compute_reward(s, cfg)
+    g_dyn = dynamic_gate(s.command)  # 0.5, ~1, ~0
+    assert torch.allclose(terms["root_height"], 0.5 * 2.0 * s.dt * g_dyn * s.base_height)
+    assert torch.allclose(reward, sum(terms.values()))
+    _, off = compute_reward(s, replace(cfg, hslip=replace(cfg.hslip, disabled=("root_height",))))
+    assert set(terms) - set(off) == {"root_height"}
+    with pytest.raises(ConfigError, match="^extra H-SLIP terms touchdown: already terms of the H-SLIP table"):
+        HSlipConfig(extra={"touchdown": lifted})
+    with pytest.raises(ConfigError, match="^extra terms root_height are both task and H-SLIP terms"):
+        TaskRewardConfig(extra={"root_height": lifted}, hslip=HSlipConfig(extra={"root_height": lifted}))
 
 
 def test_zero_weight_terms_are_not_computed_and_extra_terms_are_added():

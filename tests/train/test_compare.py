@@ -267,6 +267,43 @@ def test_every_ablation_trains_something_different(tmp_path):
     assert vanilla.actor_config().variant == "vanilla" and vanilla.env_config().rewards.hslip is None
 
 
+# What each SA ablation set before it named its terms: zero weights (the manager drops zero weights too).
+SA_ABLATIONS_BY_WEIGHT = {
+    "no_seed_anchor": {"seed_anchor": 0.0}, "no_residual_compactness": {"residual": 0.0},
+    "no_self_similarity": {"self_similarity": 0.0}, "no_temporal": {"temporal": 0.0},
+    "no_sa": {"lambda_sa": 0.0, "coefficient": 0.0},
+}
+
+
+def test_sa_ablations_switch_terms_off_by_name_and_train_as_their_zero_weights_did(tmp_path):
+    """Each SA ablation names the terms it switches off; the SA table it trains with (names, weights, gates), its
+    coefficient anchor and its prototype updates are those of the zero weights it set before."""
+    import dataclasses
+
+    from gaitspan.config.compare import Compare
+    from gaitspan.rewards.objective import SelfAnchorTerms
+    from gaitspan.train.comparison_runs import grow_config
+    from gaitspan.train.objective import CoefficientAnchorLoss
+
+    actor = SimpleNamespace(cfg=SimpleNamespace(composition="additive"), num_waves=4)  # what the anchor loss reads
+
+    def trained(anchor):
+        sa = SelfAnchorTerms(anchor, 0.02, 2, 3, torch.zeros(3))
+        table = {name: (term.func, term.weight, term.gate, {k: type(v) if isinstance(v, torch.nn.Module) else v
+                                                             for k, v in term.params.items()})
+                 for name, term in sa.manager.terms.items()}  # prototype updates follow sa_self_similarity's entry
+        return table, CoefficientAnchorLoss(actor, anchor).weight
+
+    cfg, reference = Compare(steps=24, out=tmp_path), grow_config(Compare(steps=24, out=tmp_path), "gaitspan", tmp_path)
+    for method, weights in SA_ABLATIONS_BY_WEIGHT.items():
+        anchor = grow_config(cfg, method, tmp_path / method).anchor
+        assert anchor.disabled and all(name.startswith("sa_") for name in anchor.disabled), method
+        by_name, by_weight = trained(anchor), trained(dataclasses.replace(reference.anchor, **weights))
+        assert by_name == by_weight, method
+        assert set(by_name[0]) == set(trained(reference.anchor)[0]) - set(anchor.disabled), method
+    assert trained(grow_config(cfg, "no_sa", tmp_path).anchor) == ({}, 0.0)
+
+
 def test_a_method_another_process_trains_is_skipped_not_mixed(tmp_path):
     """Two compare processes over one folder train different methods: each method folder has one owner."""
     from gaitspan.config.compare import Compare

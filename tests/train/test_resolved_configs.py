@@ -60,6 +60,8 @@ FLAG_COMMANDS = [
     "--hslip-levels upper lower",
     "--anchor.seed-anchor 0",
     "--anchor.lambda-sa 0 --anchor.coefficient 0",
+    "--anchor.disabled sa_temporal",
+    "--task-disabled feet_orientation alive --hslip-disabled touchdown",
     "--max-speed 3.0",
     "--max-speed 0.3",
     "--ppo-symmetry both",

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Literal, get_args
 
 from gaitspan.config.eval import REPORT_SPEEDS
+from gaitspan.config.rewards import SA_TERM_NAMES
 from gaitspan.config.robots import RobotName
 
 MethodName = Literal[
@@ -41,11 +42,13 @@ GROW_FLAGS: dict[str, dict[str, Any]] = {
     "slip1": {"rewards": {"hslip_levels": ("global",)}},
     "slip2": {"rewards": {"hslip_levels": ("upper", "lower")}},
     "slip3": {"rewards": {"hslip_levels": ("global", "upper", "lower")}},  # = gaitspan's configuration
-    "no_seed_anchor": {"anchor": {"seed_anchor": 0.0}},
-    "no_residual_compactness": {"anchor": {"residual": 0.0}},
-    "no_self_similarity": {"anchor": {"self_similarity": 0.0}},
-    "no_temporal": {"anchor": {"temporal": 0.0}},
-    "no_sa": {"anchor": {"lambda_sa": 0.0, "coefficient": 0.0}},
+    # The SA ablations switch terms off by name (the coefficient anchor is an actor loss, not a reward term: its
+    # weight goes to 0).
+    "no_seed_anchor": {"anchor": {"disabled": ("sa_seed_anchor",)}},
+    "no_residual_compactness": {"anchor": {"disabled": ("sa_residual",)}},
+    "no_self_similarity": {"anchor": {"disabled": ("sa_self_similarity",)}},
+    "no_temporal": {"anchor": {"disabled": ("sa_temporal",)}},
+    "no_sa": {"anchor": {"disabled": SA_TERM_NAMES, "coefficient": 0.0}},
 }
 BASELINES: tuple[str, ...] = ("seed", "scratch", "scratch_residual", "finetune", "multi_experts", "amp")
 # Methods that never read the walking seed (all others do: the GaitSpan ablations compose it, finetune starts
@@ -97,7 +100,7 @@ METHOD_INFO: dict[str, str] = {
     "no_residual_compactness": "SA without residual compactness",
     "no_self_similarity": "SA without phase self-similarity",
     "no_temporal": "SA without temporal consistency",
-    "no_sa": "no self-anchoring (lambda_SA = 0, coefficient anchor 0)",
+    "no_sa": "no self-anchoring (every SA term off, coefficient anchor 0)",
 }
 
 

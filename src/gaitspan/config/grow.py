@@ -25,7 +25,7 @@ from tyro.conf import OmitArgPrefixes
 from gaitspan.config.actor import Composition, GaitSpanActorConfig, MemoryConfig, Retrieval, Variant
 from gaitspan.config.env import CommandConfig, EnvConfig
 from gaitspan.config.learners import FastSACConfig, PPOConfig, fastsac_preset, ppo_preset
-from gaitspan.config.rewards import AnchorConfig, GateConfig, HSlipConfig, TaskRewardConfig
+from gaitspan.config.rewards import AnchorConfig, GateConfig, HSlipConfig, TaskRewardConfig, check_term_names
 from gaitspan.config.robots import RobotName
 from gaitspan.errors import ConfigError
 
@@ -73,6 +73,14 @@ class GrowRewards:
     flight and a faster cadence."""
     hslip_levels: tuple[HSlipLevel, ...] = ("global", "upper", "lower")
     """H-SLIP virtual-leg levels (slip1: global; slip2: upper lower; slip3: all)."""
+    task_disabled: tuple[str, ...] = ()
+    """Task-table terms switched off by name, e.g. feet_orientation (config.rewards.TASK_TERM_NAMES)."""
+    hslip_disabled: tuple[str, ...] = ()
+    """H-SLIP terms switched off by name, e.g. touchdown (config.rewards.HSLIP_TERM_NAMES)."""
+
+    def __post_init__(self) -> None:
+        check_term_names("task", "--task-disabled", self.task_disabled)
+        check_term_names("H-SLIP", "--hslip-disabled", self.hslip_disabled)
 
 
 @dataclass(frozen=True)
@@ -167,7 +175,7 @@ class Grow:
     rewards: Annotated[GrowRewards, OmitArgPrefixes] = field(default_factory=GrowRewards)
     actor: Annotated[GrowActor, OmitArgPrefixes] = field(default_factory=GrowActor)
     anchor: AnchorConfig = field(default_factory=AnchorConfig)
-    """Self-anchored terms; set a weight to 0 to switch a term off."""
+    """Self-anchored terms: their weights, and --anchor.disabled to switch terms off by name."""
     ppo: PPOConfig = field(default_factory=lambda: ppo_preset("cpu"))
     """PPO's hyper-parameters (--algo ppo). The older --ppo-symmetry off|augment|loss|both, --ppo-noise,
     --ppo-noise-log-std and --ppo-desired-kl still set them (`LEGACY_FLAGS`)."""
@@ -179,6 +187,8 @@ class Grow:
         if not self.rewards.hslip_levels and self.ablation != "gaitwave_only":
             raise ConfigError("--hslip-levels needs at least one of global, upper, lower (no H-SLIP at all: "
                               "--ablation gaitwave_only)")
+        if self.rewards.hslip_disabled and self.ablation == "gaitwave_only":
+            raise ConfigError("--hslip-disabled: --ablation gaitwave_only has no H-SLIP terms to switch off")
 
     @property
     def learner(self) -> PPOConfig | FastSACConfig:
@@ -187,12 +197,15 @@ class Grow:
 
     def task_rewards(self) -> TaskRewardConfig:
         """The env's reward: the paper's table with the rewards options, H-SLIP at its levels unless the ablation is
-        gaitwave_only, and the one g_dyn gate (`GateConfig`) the actor's residual bound uses too."""
-        levels = self.rewards.hslip_levels
+        gaitwave_only, the terms each switches off by name, and the one g_dyn gate (`GateConfig`) the actor's
+        residual bound uses too."""
+        rewards, levels = self.rewards, self.rewards.hslip_levels
         hslip = None if self.ablation == "gaitwave_only" else HSlipConfig(
-            use_global="global" in levels, use_upper="upper" in levels, use_lower="lower" in levels)
-        return TaskRewardConfig(hslip=hslip, lin_vel_sigma_speed_ref=self.rewards.tracking_sigma_speed_ref,
-                                feet_phase_seed_gated=self.rewards.feet_phase == "walking", gate=GateConfig())
+            use_global="global" in levels, use_upper="upper" in levels, use_lower="lower" in levels,
+            disabled=rewards.hslip_disabled)
+        return TaskRewardConfig(hslip=hslip, lin_vel_sigma_speed_ref=rewards.tracking_sigma_speed_ref,
+                                feet_phase_seed_gated=rewards.feet_phase == "walking", gate=GateConfig(),
+                                disabled=rewards.task_disabled)
 
     def env_config(self, wave_scales: tuple[float, ...] = ()) -> EnvConfig:
         """The growth env (rank 0's: `train.grow.rank_env_config` offsets seed and device per rank): the env options,

@@ -6,11 +6,45 @@ re-export these configs. Sigmas and their sources: see ``gaitspan.rewards.task``
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from gaitspan.errors import ConfigError
+
 # Table names of the per-level weights, in LEG_LEVELS order.
 LEVEL_WEIGHT_NAMES: tuple[str, str, str] = ("global_slip", "slip_up", "slip_low")
+
+# The term names of each table, in the order the reward modules declare them (rewards.task.reward_terms,
+# rewards.hslip.hslip_reward_terms, rewards.anchor.sa_reward_terms; tests/rewards check they agree): a config
+# refuses an unknown name in `disabled` when it is made, without importing torch.
+TASK_TERM_NAMES: tuple[str, ...] = (
+    "tracking_lin_vel", "tracking_ang_vel", "feet_phase", "ang_vel_pitch", "orientation", "base_height",
+    "original_pose", "action_rate", "close_feet", "feet_orientation", "ankle_roll_action", "alive", "flight_time")
+HSLIP_TERM_NAMES: tuple[str, ...] = (
+    *(f"{level}_{part}" for level in LEVEL_WEIGHT_NAMES for part in ("comp", "reb")),
+    "touchdown", "flight", "stance_slip")
+SA_TERM_NAMES: tuple[str, ...] = ("sa_seed_anchor", "sa_residual", "sa_self_similarity", "sa_temporal")
+TERM_TABLES: dict[str, tuple[str, ...]] = {"task": TASK_TERM_NAMES, "H-SLIP": HSLIP_TERM_NAMES, "SA": SA_TERM_NAMES}
+
+
+def check_term_names(table: str, where: str, disabled: Iterable[str], extra: Mapping[str, Any] | None = None) -> None:
+    """One line of ConfigError for a term ``table`` ("task", "H-SLIP", "SA") cannot have: an ``extra`` name that is
+    a table's own term (every table is summed into one total), or a name in ``disabled`` (``where``: the field or
+    flag that gave it) that is neither the table's nor one of its extra terms."""
+    extra = extra or {}
+    builtin = {name: owner for owner, names in TERM_TABLES.items() for name in names}
+    clash = [name for name in extra if name in builtin]
+    if clash:
+        raise ConfigError(f"extra {table} terms {', '.join(clash)}: already terms of the "
+                          f"{', '.join(sorted({builtin[n] for n in clash}))} table; give a new name")
+    known = (*TERM_TABLES[table], *extra)
+    unknown = [name for name in disabled if name not in known]
+    if unknown:
+        elsewhere = [f"{name} is in the {builtin[name]} table" for name in unknown if name in builtin]
+        hint = f" ({'; '.join(elsewhere)})" if elsewhere else ""
+        raise ConfigError(f"{where}: no {table} term named {', '.join(unknown)}{hint}; the {table} terms are "
+                          f"{', '.join(known)}")
 
 
 @dataclass(frozen=True)
@@ -47,6 +81,13 @@ class HSlipConfig:
     sigma_td: float = 0.5  # m/s, touchdown planar foot speed scale
     slip_command_eps: float = 0.1  # m/s, below this the command direction fades out (full planar slip)
     lambda_hslip: float = 1.0  # lambda_H-SLIP of the total objective
+    disabled: tuple[str, ...] = ()  # H-SLIP term names switched off (HSLIP_TERM_NAMES or extra), e.g. ("touchdown",)
+    # More H-SLIP terms declared in config alone: name -> rewards.manager.RewardTerm of RewardState, its weight
+    # times lambda_hslip like the table's.
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_term_names("H-SLIP", "HSlipConfig.disabled", self.disabled, self.extra)
 
     def level_weights(self) -> tuple[float, float, float]:
         """W_x per level (global, upper, lower), 0 for a switched-off level."""
@@ -100,10 +141,17 @@ class TaskRewardConfig:
     # Global SLIP, SLIP-Up, SLIP-Low and H-SLIP's event terms; None = off
     hslip: HSlipConfig | None = field(default_factory=HSlipConfig)
     gate: GateConfig = field(default_factory=GateConfig)
-    disabled: tuple[str, ...] = ()  # term names switched off (an ablation by name, e.g. ("touchdown",))
+    disabled: tuple[str, ...] = ()  # task term names switched off (TASK_TERM_NAMES or extra), e.g. ("alive",)
     # More terms declared in config alone: name -> rewards.manager.RewardTerm (a pure function of RewardState,
     # weight, gate, params); summed, logged and switched off like the table's.
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_term_names("task", "TaskRewardConfig.disabled", self.disabled, self.extra)
+        if self.hslip is not None:  # the env sums both tables: an extra name in both is one name twice
+            clash = sorted(set(self.extra) & set(self.hslip.extra))
+            if clash:
+                raise ConfigError(f"extra terms {', '.join(clash)} are both task and H-SLIP terms; give one a new name")
 
     @classmethod
     def general(cls) -> TaskRewardConfig:
@@ -118,7 +166,8 @@ class TaskRewardConfig:
 
 @dataclass
 class AnchorConfig:
-    """Weights of the SA terms (0 = off, not computed) and their constants."""
+    """Weights of the SA terms (0 = off, not computed) and their constants; terms switched off by name, and
+    terms added in config alone."""
 
     lambda_sa: float = 1.0
     """lambda_SA: weight of the whole self-anchored loss in the objective."""
@@ -145,3 +194,13 @@ class AnchorConfig:
     """eps of the cosine similarities."""
     dof_vel_scale: float = 0.05
     """Joint velocities in the self-similarity feature, scaled as in the seed observation."""
+    disabled: tuple[str, ...] = ()
+    """SA terms switched off by name: sa_seed_anchor, sa_residual, sa_self_similarity, sa_temporal (or an extra
+    term's name)."""
+    extra: dict[str, Any] = field(default_factory=dict)
+    """More SA terms declared in config alone (not a flag): name -> rewards.manager.RewardTerm of
+    rewards.anchor.AnchorInputs, its weight (the reward's: negative for a penalty) times lambda_sa like the
+    table's."""
+
+    def __post_init__(self) -> None:
+        check_term_names("SA", "--anchor.disabled", self.disabled, self.extra)

@@ -6,9 +6,10 @@ and adds, in one ``step``, what needs the frozen seed or the learner's actor:
 1. the seed's action waves, appended to the actor observation as the ``wave_cache`` block: the seed runs once
    per env step (K x N rows) instead of inside every update on replayed batches, and the actor reads them from
    there (`GaitSpanActor.expect_wave_cache`);
-2. the self-anchoring (SA) terms (`rewards.objective.SelfAnchorTerms`, a manager of `rewards.anchor.sa_reward_terms`),
-   from the actor parts the learner acted with (handed over by the runner: ``env.step(actions, parts)``) and the
-   step's pre-reset state, with the one g_dyn the actor computed from the command it saw;
+2. the self-anchoring (SA) terms (`rewards.objective.SelfAnchorTerms`, a manager of `rewards.anchor.sa_reward_terms`,
+   minus the names in ``anchor.disabled``, plus ``anchor.extra``), from the actor parts the learner acted with
+   (handed over by the runner: ``env.step(actions, parts)``) and the step's pre-reset state, with the one g_dyn the
+   actor computed from the command it saw;
 3. the one total r = r_task + lambda_H r_H-SLIP - lambda_SA L_SA (`rewards.manager.assemble_objective`).
 
 The SA state (phase prototypes, last actions) is the env's: its state_dict keeps it (``reward_state``), so a

@@ -24,7 +24,7 @@ from gaitspan.envs.randomization import (
 from gaitspan.envs.vec_env import ActorParts
 from gaitspan.rewards.state import RewardState, leg_lengths
 from gaitspan.rewards.manager import RewardManager
-from gaitspan.rewards.task import reward_terms, step_gates
+from gaitspan.rewards.task import disabled_terms, reward_terms, step_gates
 from gaitspan.robots import RobotSpec, build_model, get_robot
 
 # The critic-only columns of the privileged observation, after the actor observation (ObsBlocks.privileged).
@@ -78,7 +78,7 @@ class LocomotionEnv:
         self.foot_contact = torch.zeros(n, 2, dtype=torch.bool, device=dev)
         self.last_foot_contact = torch.zeros_like(self.foot_contact)
         # The task table and H-SLIP as one manager of named terms (rewards.manager): total, terms, episode sums.
-        self.rewards = RewardManager(reward_terms(cfg.rewards), self.dt, n, dev, disabled=cfg.rewards.disabled)
+        self.rewards = RewardManager(reward_terms(cfg.rewards), self.dt, n, dev, disabled_terms(cfg.rewards))
         self.tracking_error_sum = torch.zeros(n, device=dev)  # episode integral of |v_cmd_xy - v_xy|, for the logs
         self.reset_all()
 

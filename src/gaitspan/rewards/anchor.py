@@ -19,7 +19,7 @@ The paper gives no lambdas, bin count or EMA rate: the AnchorConfig defaults are
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor, nn
@@ -174,17 +174,21 @@ def _temporal(x: AnchorInputs, eps: float) -> Tensor:
 
 
 def sa_reward_terms(cfg: AnchorConfig, prototypes: PhasePrototypes) -> dict[str, RewardTerm]:
-    """-lambda_SA L_SA as reward terms of AnchorInputs (zero weights included; the manager drops them):
-    sa_seed_anchor (gated by g_seed), sa_residual, sa_self_similarity (reads ``prototypes``), sa_temporal.
+    """-lambda_SA L_SA as reward terms of AnchorInputs (zero weights included; the manager drops them, and the names
+    in ``cfg.disabled``): sa_seed_anchor (gated by g_seed), sa_residual, sa_self_similarity (reads ``prototypes``),
+    sa_temporal (config.rewards.SA_TERM_NAMES); then ``cfg.extra``, each its reward weight times lambda_SA.
 
     The coefficient anchor acts on the memory's parameters, not on the action: an actor loss
     (train.objective.CoefficientAnchorLoss), not a term here.
     """
     lam = cfg.lambda_sa
-    return {
+    terms = {
         "sa_seed_anchor": RewardTerm(_seed_anchor, -lam * cfg.seed_anchor, "seed"),
         "sa_residual": RewardTerm(_residual, -lam * cfg.residual),
         "sa_self_similarity": RewardTerm(_self_similarity, -lam * cfg.self_similarity,
                                          params={"prototypes": prototypes}),
         "sa_temporal": RewardTerm(_temporal, -lam * cfg.temporal, params={"eps": cfg.similarity_eps}),
     }
+    for name, term in cfg.extra.items():  # names checked by AnchorConfig (config.rewards.check_term_names)
+        terms[name] = replace(term, weight=lam * term.weight)
+    return terms

@@ -25,6 +25,8 @@ Choices the paper leaves open (ours, documented here and in HSlipConfig):
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 from torch import Tensor
 
@@ -120,11 +122,12 @@ def _stance_slip(s: RewardState, command_eps: float) -> Tensor:
 
 
 def hslip_reward_terms(cfg: HSlipConfig) -> dict[str, RewardTerm]:
-    """lambda_H r^H-SLIP as reward terms (zero weights included; the manager drops them).
+    """lambda_H r^H-SLIP as reward terms (zero weights included; the manager drops them, and the names in
+    ``cfg.disabled``).
 
-    Names: {global_slip,slip_up,slip_low}_{comp,reb} (a switched-off level has weight 0), touchdown, flight
-    (H-SLIP's indicator, weight 0 by default: see HSlipConfig.flight), stance_slip (outside the g_dyn gate:
-    orthogonal slip is unwanted at every speed).
+    Names (config.rewards.HSLIP_TERM_NAMES): {global_slip,slip_up,slip_low}_{comp,reb} (a switched-off level has
+    weight 0), touchdown, flight (H-SLIP's indicator, weight 0 by default: see HSlipConfig.flight), stance_slip
+    (outside the g_dyn gate: orthogonal slip is unwanted at every speed); then ``cfg.extra``, weights times lambda_H.
     """
     lam = cfg.lambda_hslip
     terms: dict[str, RewardTerm] = {}
@@ -136,4 +139,6 @@ def hslip_reward_terms(cfg: HSlipConfig) -> dict[str, RewardTerm]:
     terms["flight"] = RewardTerm(_airborne, lam * cfg.flight, "dyn")
     terms["stance_slip"] = RewardTerm(_stance_slip, lam * cfg.stance_slip, "always",
                                       {"command_eps": cfg.slip_command_eps})
+    for name, term in cfg.extra.items():  # names checked by HSlipConfig (config.rewards.check_term_names)
+        terms[name] = replace(term, weight=lam * term.weight)
     return terms

@@ -117,14 +117,16 @@ def active_terms(terms: Mapping[str, RewardTerm], disabled: Iterable[str] = ()) 
 class RewardManager:
     """One table of terms: ``compute(state, gates) -> (total (N,), name -> contribution)``, summed per episode.
 
-    ``terms``: the table (zero weights and ``disabled`` names are dropped here); ``dt``: the control period (s).
-    ``compute`` adds the step's contributions to the episode sums; ``pop_episode(env_ids)`` gives their means
-    over the ended envs as ``rew_<name>`` and restarts them.
+    ``terms``: the table (zero weights and ``disabled`` names are dropped here; ``self.terms`` holds the rest,
+    ``self.disabled`` the names switched off); ``dt``: the control period (s). ``compute`` adds the step's
+    contributions to the episode sums; ``pop_episode(env_ids)`` gives their means over the ended envs as
+    ``rew_<name>`` and restarts them.
     """
 
     def __init__(self, terms: Mapping[str, RewardTerm], dt: float, num_envs: int,
                  device: torch.device | str = "cpu", disabled: Iterable[str] = ()):
-        self.terms, self.dt = active_terms(terms, disabled), dt
+        self.disabled = tuple(disabled)
+        self.terms, self.dt = active_terms(terms, self.disabled), dt
         self.sums = EpisodeSums(num_envs, device)
         self._zeros = torch.zeros(num_envs, device=device)
 

@@ -27,16 +27,16 @@ class SelfAnchorTerms:
 
     Actions come in joint-target radians (raw x action scale), so a joint weighs the same whatever the scale.
     State: `PhasePrototypes` (EMA feature per phase bin, over every env) and `ActionHistory` (a_{t-1}, a_seed_{t-1}
-    per env). ``manager`` sums the terms per episode (``rew_sa_<term>``). Terms with weight 0 are not computed.
+    per env). ``manager`` sums the terms per episode (``rew_sa_<term>``). Terms with weight 0 and those named in
+    ``cfg.disabled`` are not computed; ``cfg.extra`` terms are summed and logged with the table's.
     """
 
-    def __init__(self, cfg: AnchorConfig, dt: float, num_envs: int, num_actions: int, default_pose: Tensor,
-                 disabled: tuple[str, ...] = ()):
+    def __init__(self, cfg: AnchorConfig, dt: float, num_envs: int, num_actions: int, default_pose: Tensor):
         self.cfg, self.dt, self.default_pose = cfg, dt, default_pose
         device = default_pose.device
         self.prototypes = PhasePrototypes(cfg.num_phase_bins, 2 * num_actions + 3, cfg.prototype_momentum).to(device)
         self.history = ActionHistory(num_envs, num_actions, device)
-        self.manager = RewardManager(sa_reward_terms(cfg, self.prototypes), dt, num_envs, device, disabled)
+        self.manager = RewardManager(sa_reward_terms(cfg, self.prototypes), dt, num_envs, device, cfg.disabled)
 
     @torch.no_grad()
     def __call__(self, actions: Tensor, seed_actions: Tensor, wave_actions: Tensor, alpha: Tensor, g_dyn: Tensor,

@@ -153,8 +153,9 @@ def alive(num_envs: int, like: Tensor) -> Tensor:
 
 
 def reward_terms(cfg: TaskRewardConfig) -> dict[str, RewardTerm]:
-    """The env's part of the objective as reward terms: the general table, then H-SLIP (cfg.hslip not None),
-    then ``cfg.extra``; zero weights included (the manager drops them, and the names in ``cfg.disabled``).
+    """The env's part of the objective as reward terms: the general table (config.rewards.TASK_TERM_NAMES), then
+    H-SLIP's (cfg.hslip not None, its extra included), then ``cfg.extra``; zero weights included (the manager drops
+    them, and the names in `disabled_terms`).
 
     Gated rows: flight time in g_dyn (as in the full method, with or without H-SLIP); feet phase in
     g_seed = 1 - g_dyn when ``feet_phase_seed_gated``.
@@ -187,12 +188,20 @@ def reward_terms(cfg: TaskRewardConfig) -> dict[str, RewardTerm]:
         "flight_time": RewardTerm(lambda s, t_max: flight_time(s.flight_time, t_max), c.flight_time, "dyn",
                                   {"t_max": c.flight_time_max}),
     }
-    if c.hslip is not None and c.hslip.lambda_hslip != 0.0:
+    if hslip_included(c):
         terms.update(hslip_reward_terms(c.hslip))
-    clash = set(terms) & set(c.extra)
-    if clash:
-        raise KeyError(f"extra reward terms {', '.join(sorted(clash))} clash with the table's")
-    return {**terms, **c.extra}
+    terms.update(c.extra)  # names checked by TaskRewardConfig (config.rewards.check_term_names)
+    return terms
+
+
+def hslip_included(cfg: TaskRewardConfig) -> bool:
+    """Whether the env's table holds H-SLIP's terms (cfg.hslip given, lambda_H not 0)."""
+    return cfg.hslip is not None and cfg.hslip.lambda_hslip != 0.0
+
+
+def disabled_terms(cfg: TaskRewardConfig) -> tuple[str, ...]:
+    """The names switched off in the env's table: the task config's, then H-SLIP's (when its terms are there)."""
+    return (*cfg.disabled, *(cfg.hslip.disabled if hslip_included(cfg) else ()))
 
 
 def step_gates(state: RewardState, cfg: TaskRewardConfig) -> dict[str, Tensor]:
@@ -207,7 +216,8 @@ def compute_reward(state: RewardState, cfg: TaskRewardConfig,
     The env's RewardManager does the same and keeps episode sums; this is the stateless form (tests, probes).
     ``extra_terms``: already weighted per-step contributions added as given; a name clash raises KeyError.
     """
-    terms = weighted_terms(active_terms(reward_terms(cfg), cfg.disabled), state, state.dt, step_gates(state, cfg))
+    active = active_terms(reward_terms(cfg), disabled_terms(cfg))
+    terms = weighted_terms(active, state, state.dt, step_gates(state, cfg))
     if not terms and not extra_terms:
         return state.base_height.new_zeros(state.num_envs), terms
     return assemble_objective(terms, extra_terms or {})
