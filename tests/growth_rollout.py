@@ -24,6 +24,7 @@ def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray
     from gaitspan.envs.growth_env import GrowthEnv
     from gaitspan.envs.locomotion import LocomotionEnv
     from gaitspan.policies.gaitspan_actor import GaitSpanActor
+    from gaitspan.train.checkpoint import seed_everything
     from gaitspan.train.grow import load_seed, rank_env_config, runner_class
     from gaitspan.train.objective import CoefficientAnchorLoss
     from gaitspan.train.runner_base import RunConfig
@@ -34,6 +35,7 @@ def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray
                                 "snapshot_minutes": 0.0, "summary": False, "out": Path(out),
                                 "env": {"robot": "g1_29dof", "envs": envs, "threads": 1}}).resolved()
         # As run_grow builds a run.
+        seed_everything(cfg.seed)
         agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
         actor_cfg = cfg.actor_config()
         loco = LocomotionEnv(rank_env_config(cfg, actor_cfg.wave_scales))

@@ -86,3 +86,36 @@ def test_grown_seeds_that_cannot_be_used_are_refused_in_one_line(tmp_path, capsy
     err = capsys.readouterr().err
     assert code == 2 and "grown on robot g1_29dof, not t1_29dof" in err and err.count("\n") == 1
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # no run folder left behind
+
+
+def test_the_actors_initial_weights_follow_the_seed_not_the_process_history(tmp_path, monkeypatch, assets):
+    """Compare trains methods one after another in one process: each run's initial actor must depend on --seed
+    alone (before the fix, run_grow built the actor before anything seeded torch)."""
+    import pytest
+
+    from gaitspan.config.grow import Grow, replaced
+    from gaitspan.train import grow as grow_module
+
+    class Built(Exception):
+        pass
+
+    def capture(algo):
+        def runner(env, agent_cfg, run_cfg, out, actor, **kwargs):
+            raise Built({k: v.clone() for k, v in actor.state_dict().items()})
+        return runner
+
+    monkeypatch.setattr(grow_module, "runner_class", capture)
+
+    def initial_actor(seed: int, out: str) -> dict:
+        cfg = replaced(Grow(), {"seed": seed, "steps": 1, "progress": False, "snapshot_minutes": 0.0,
+                                "summary": False, "out": tmp_path / out,
+                                "env": {"robot": "g1_29dof", "envs": 2, "threads": 1}}).resolved()
+        with pytest.raises(Built) as built:
+            grow_module.run_grow(cfg)
+        return built.value.args[0]
+
+    first = initial_actor(0, "a")
+    torch.randn(12345)  # whatever ran before in the process
+    again, other = initial_actor(0, "b"), initial_actor(1, "c")
+    assert all(torch.equal(first[k], again[k]) for k in first)
+    assert any(not torch.equal(first[k], other[k]) for k in first)

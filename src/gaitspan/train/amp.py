@@ -37,7 +37,7 @@ from gaitspan.envs.locomotion import LocomotionEnv
 from gaitspan.envs.vec_env import REWARD_STATE_KEY, ActorParts
 from gaitspan.envs.wrapper import EnvWrapper
 from gaitspan.safe_io import load_plain
-from gaitspan.train.checkpoint import save_checkpoint
+from gaitspan.train.checkpoint import save_checkpoint, seed_everything
 from gaitspan.train.grow import load_seed, rank_env_config
 
 log = logging.getLogger(__name__)
@@ -199,6 +199,7 @@ class AMPStyleEnv(EnvWrapper):
 def train_amp(cfg: Grow, amp: AMPConfig) -> int:
     """Record (or reload) the seed's motion data, then the preset's learner on task + style reward (`AMPStyleEnv`) into
     cfg.out/policy.pt."""
+    seed_everything(cfg.seed)  # before the actor and discriminator are built: initial weights follow --seed
     from gaitspan.train.baselines import train_actor
 
     if cfg.torch_threads:

@@ -44,7 +44,7 @@ from gaitspan.policies.baselines import (
 from gaitspan.policies.seed import FrozenMLP
 from gaitspan.robots import get_robot
 from gaitspan.safe_io import load_plain
-from gaitspan.train.checkpoint import save_checkpoint
+from gaitspan.train.checkpoint import save_checkpoint, seed_everything
 from gaitspan.train.grow import load_seed, rank_env_config, runner_class
 from gaitspan.train.runner_base import RunConfig, write_run_config
 
@@ -110,6 +110,7 @@ def scratch_residual_config(cfg: Grow, env: LocomotionEnv, hidden_dims: tuple[in
 def train_scratch_residual(cfg: Grow) -> int:
     """The scratch-residual baseline: a trainable base and GaitSpan's bounded residual, no seed; returns the exit
     code."""
+    seed_everything(cfg.seed)  # before any actor is built: initial weights follow --seed
     env = growth_env(cfg)
     arch = scratch_residual_config(cfg, env, cfg.learner.actor_hidden_dims)
     actor = ScratchResidualActor(arch, *env.action_bounds)
@@ -135,6 +136,7 @@ def noise_bound(cfg: Grow, env: LocomotionEnv) -> ResidualBound | None:
 
 def train_finetune(cfg: Grow) -> int:
     """The finetune baseline: the seed's network unfrozen and trained on the growth objective; returns the exit code."""
+    seed_everything(cfg.seed)  # before any actor is built: initial weights follow --seed
     env = growth_env(cfg)
     actor = finetune_actor(cfg, env)
     return train_actor(env, cfg, "finetune", actor, arch="finetune",
@@ -177,6 +179,7 @@ def band_env_config(cfg: Grow, band: tuple[float, float]) -> EnvConfig:
 def train_multi_experts(cfg: Grow, bands: tuple[tuple[float, float], ...], energy_weight: float) -> int:
     """One expert per band into cfg.out/expert_K (each 1/len(bands) of the budget), then cfg.out/policy.pt.
     An expert whose budget is spent already (`budget_spent`) is not trained again."""
+    seed_everything(cfg.seed)  # before any actor is built: initial weights follow --seed
     share = len(bands)
     steps = None if cfg.steps is None else max(cfg.steps // share, 1)
     seconds = None if cfg.seconds is None else cfg.seconds / share

@@ -31,6 +31,7 @@ from gaitspan.policies.grown_seed import GrownSeed, is_grown_policy_file
 from gaitspan.policies.loading import load_grown_seed
 from gaitspan.policies.seed import SeedPolicy
 from gaitspan.train import distributed as ddp
+from gaitspan.train.checkpoint import seed_everything
 from gaitspan.train.objective import CoefficientAnchorLoss, CoefficientLog
 from gaitspan.train.offpolicy_runner import OffPolicyRunner
 from gaitspan.train.runner_base import RunConfig, write_run_config
@@ -76,6 +77,7 @@ def run_grow(cfg: Grow, probe: SnapshotProbe | None = None) -> int:
     (`gaitspan.eval.summary.snapshot_probe`); None prints nothing."""
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
+    seed_everything(cfg.seed)  # before the actor is built, so its initial weights follow --seed, not the process's past
     agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
     actor_cfg = cfg.actor_config()
     loco = LocomotionEnv(rank_env_config(cfg, actor_cfg.wave_scales))
