@@ -7,7 +7,8 @@ compare are configs of ``gaitspan.config`` run by the function it imports for th
 themselves (their ``run()`` imports what it runs).
 Bad input ends with one line ``error: ...`` and exit code 2: tyro's own usage errors (reflowed from its box,
 `gaitspan.commands.error_lines`), values no run can use (``check_options``, before anything heavy is imported) and
-every GaitSpanError; Ctrl-C ends with ``interrupted`` and exit code 130.
+every GaitSpanError; Ctrl-C ends with ``interrupted`` and exit code 130. SIGTERM (``kill``, a job scheduler, a
+session's end) is taken as Ctrl-C, so a background run, which ignores SIGINT, still saves its checkpoint.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import signal
 import sys
 import typing
 from typing import Annotated
@@ -141,11 +143,17 @@ def run_command(cmd) -> int:
         return int(dispatch(cmd) or 0)
 
 
+def _terminate_as_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """The ``gaitspan`` command: parse ``argv`` (default sys.argv[1:]), check, run; returns the exit code (0, 1 a
     run that failed, 2 bad input in one ``error:`` line, 130 interrupted). The library's messages print on stdout
     (`gaitspan.log.show_messages`)."""
     show_messages()
+    if int(os.environ.get("WORLD_SIZE", "1")) == 1:  # under torchrun, the launcher owns SIGTERM (it tears ranks down)
+        signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         cmd = parse(argv)
     except SystemExit as exit_:

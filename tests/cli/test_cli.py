@@ -204,3 +204,30 @@ def test_help_starts_within_a_second():
     start = time.perf_counter()
     assert _run("-m", "gaitspan", "--help").returncode == 0
     assert time.perf_counter() - start < 1.0
+
+
+def test_sigterm_is_taken_as_ctrl_c_so_a_background_run_saves(tmp_path):
+    """A background job ignores SIGINT, and `kill` / a session's end sends SIGTERM: `gaitspan` raises
+    KeyboardInterrupt for it, so the runner's Ctrl-C path (save, then "interrupted", rc 130) runs."""
+    saved = tmp_path / "saved"
+    script = f"""
+import sys, time
+from gaitspan import cli
+def run_command(cmd):
+    print("ready", flush=True)
+    try:
+        time.sleep(60)
+    except KeyboardInterrupt:
+        open({str(saved)!r}, "w").write("checkpoint")
+        raise
+cli.run_command = run_command
+sys.exit(cli.main(["robots"]))
+"""
+    env = {k: v for k, v in os.environ.items() if k != "WORLD_SIZE"}
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    assert proc.stdout.readline().strip() == "ready"
+    proc.terminate()  # SIGTERM
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "interrupted" in err
+    assert saved.read_text() == "checkpoint"
