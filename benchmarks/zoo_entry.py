@@ -1,5 +1,6 @@
 """Make a zoo entry from a training run, for any robot: the policy, its ONNX, config, train.json, a 32-env eval
-beside its seed, curves and (for a grown policy) its HTML report under zoo/reports/<entry>/.
+beside its seed, curves and (for a grown policy) its HTML report under zoo/reports/<entry without _cpu>/ (zoo/reports/g1_29dof_gaitspan/ for
+zoo/g1_29dof_gaitspan_cpu/).
 
     python benchmarks/zoo_entry.py grown RUN_DIR SNAPSHOT.pt [--out zoo/<robot>_gaitspan_cpu] [--no-report]
     python benchmarks/zoo_entry.py seed RUN_DIR [--out zoo/<robot>_seed_cpu]
@@ -85,7 +86,7 @@ def grown_entry(run_dir: Path, snapshot: Path, out: Path | None, report: bool, t
         run("gaitspan", "report", "--robot", robot, "--policy", f"gaitspan={out / 'policy.pt'}", "--speeds", *speeds,
             "--envs", "4", "--seconds", "20", "--ramp-to", f"{top + 0.3:g}", "--terrains", "flat", "rough:0.04",
             "friction:0.3", "push:0.6", "--sim2sim", "rl-ready", "official",
-            "--out", str(ROOT / "zoo" / "reports" / out.name), "--overwrite", *th)
+            "--out", str(ROOT / "zoo" / "reports" / out.name.removesuffix("_cpu")), "--overwrite", *th)
     return out
 
 
