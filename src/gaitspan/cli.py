@@ -150,17 +150,22 @@ def _terminate_as_interrupt(signum, frame) -> None:
 def main(argv: list[str] | None = None) -> int:
     """The ``gaitspan`` command: parse ``argv`` (default sys.argv[1:]), check, run; returns the exit code (0, 1 a
     run that failed, 2 bad input in one ``error:`` line, 130 interrupted). The library's messages print on stdout
-    (`gaitspan.log.show_messages`)."""
+    (`gaitspan.log.show_messages`). Under torchrun it does not return (`_exit_rank`)."""
     show_messages()
-    if int(os.environ.get("WORLD_SIZE", "1")) == 1:  # under torchrun, the launcher owns SIGTERM (it tears ranks down)
-        signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:  # launched by torchrun: one process per rank
+        _exit_rank(argv)
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)  # (under torchrun the launcher owns SIGTERM)
+    return _run(argv)
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         cmd = parse(argv)
     except SystemExit as exit_:
         return int(exit_.code or 0)
     try:
         check_options(cmd)
-        if int(os.environ.get("WORLD_SIZE", "1")) > 1:  # launched by torchrun: one process per rank
+        if int(os.environ.get("WORLD_SIZE", "1")) > 1:
             from gaitspan.train.distributed import init_distributed
 
             init_distributed()
@@ -171,13 +176,31 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:  # what a run had saved stays saved (runners checkpoint on Ctrl-C)
         print("interrupted", file=sys.stderr)
         return 130
-    finally:
-        if int(os.environ.get("WORLD_SIZE", "1")) > 1:
-            # Under torchrun: a process group left to the interpreter's exit can abort it ("terminate called
-            # without an active exception", SIGABRT after a finished run), so it is destroyed here.
-            from gaitspan.train.distributed import shutdown
 
+
+def _exit_rank(argv: list[str] | None) -> typing.NoReturn:
+    """One torchrun rank: run, destroy the process group, flush, then leave with ``os._exit``. A rank left to the
+    interpreter's normal exit could abort after a finished run (SIGABRT, "terminate called without an active
+    exception": a C++ thread of the collective backends still joinable when static objects are destroyed), which
+    torchrun reports as a failed run; ``os._exit`` skips those destructors. A crash still prints its traceback."""
+    import traceback
+
+    from gaitspan.train.distributed import shutdown
+
+    code = 1
+    try:
+        code = _run(argv)
+    except SystemExit as exit_:
+        code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+    except BaseException:  # noqa: BLE001 - printed, then the rank exits 1
+        traceback.print_exc()
+    finally:
+        try:
             shutdown()
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
 
 
 if __name__ == "__main__":
