@@ -214,8 +214,8 @@ def test_sigterm_is_taken_as_ctrl_c_so_a_background_run_saves(tmp_path):
 import sys, time
 from gaitspan import cli
 def run_command(cmd):
-    print("ready", flush=True)
-    try:
+    try:  # the signal may be handled as soon as print returns
+        print("ready", flush=True)
         time.sleep(60)
     except KeyboardInterrupt:
         open({str(saved)!r}, "w").write("checkpoint")

@@ -78,6 +78,17 @@ def test_terms_switched_off_by_name_reach_each_tables_config():
     assert grow().env_config().rewards.disabled == () and grow().anchor.disabled == ()
 
 
+def test_hslip_comp_share_weights_compression_only():
+    """--hslip-comp-share scales each level's compression weight; rebound keeps the table's W_x."""
+    from gaitspan.rewards.hslip import hslip_reward_terms
+
+    half = hslip_reward_terms(grow("--hslip-comp-share", "0.5").env_config().rewards.hslip)
+    full = hslip_reward_terms(grow().env_config().rewards.hslip)
+    assert half["global_slip_comp"].weight == pytest.approx(0.5 * full["global_slip_comp"].weight)
+    assert full["global_slip_comp"].weight == pytest.approx(4.8)
+    assert half["slip_up_reb"].weight == full["slip_up_reb"].weight == pytest.approx(3.6)
+
+
 def test_presets_are_whole_frozen_instances():
     assert PRESETS["cpu"] == Grow() and PRESETS["paper"].preset == "paper"
     with pytest.raises(dataclasses.FrozenInstanceError):

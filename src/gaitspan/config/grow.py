@@ -80,6 +80,9 @@ class GrowRewards:
     """Task-table terms switched off by name, e.g. feet_orientation (config.rewards.TASK_TERM_NAMES)."""
     hslip_disabled: tuple[str, ...] = ()
     """H-SLIP terms switched off by name, e.g. touchdown (config.rewards.HSLIP_TERM_NAMES)."""
+    hslip_comp_share: float = 1.0
+    """H-SLIP compression weight per level as a share of the table's W_x (rebound keeps W_x): below 1, a stance
+    leg that shortens without lengthening again before lift-off earns less than one that rebounds."""
 
     def __post_init__(self) -> None:
         check_term_names("task", "--task-disabled", self.task_disabled)
@@ -205,7 +208,7 @@ class Grow:
         rewards, levels = self.rewards, self.rewards.hslip_levels
         hslip = None if self.ablation == "gaitwave_only" else HSlipConfig(
             use_global="global" in levels, use_upper="upper" in levels, use_lower="lower" in levels,
-            disabled=rewards.hslip_disabled)
+            comp_share=rewards.hslip_comp_share, disabled=rewards.hslip_disabled)
         return TaskRewardConfig(hslip=hslip, lin_vel_sigma_speed_ref=rewards.tracking_sigma_speed_ref,
                                 feet_phase_seed_gated=rewards.feet_phase == "walking", gate=GateConfig(),
                                 disabled=rewards.task_disabled)
