@@ -84,7 +84,9 @@ def test_auto_backend_names_why_not(monkeypatch):
 
 def test_budgets_and_help_say_the_papers_values(capsys):
     assert set(PAPER_ITERATIONS) == {name.split("_")[0] for name in ROBOT_NAMES}
-    assert preset_budget("cpu", "t1_29dof") == {"seconds": CPU_SECONDS}
+    # cpu: G1's measured time to run, scaled per robot by the paper's iterations (T1, K1: 100K / 50K)
+    assert preset_budget("cpu", "g1_23dof") == {"seconds": CPU_SECONDS} == {"seconds": 14400.0}
+    assert preset_budget("cpu", "t1_29dof") == preset_budget("cpu", "k1_22dof") == {"seconds": 28800.0}
     assert PRESETS["paper"].env.backend == "auto" and PRESETS["paper"].env.terrain == "mixed"
     assert cli.main(["grow", "--preset", "paper", "--help"]) == 0
     text = " ".join(line.strip("│ ") for line in capsys.readouterr().out.splitlines())

@@ -9,7 +9,7 @@ A preset is a whole `Grow` (`PRESETS`): `--preset` picks the instance every othe
 that preset's values. The env, rewards and actor options keep the flags they had before the parts existed (--robot,
 --envs, --variant, ...); the learners' are --ppo.* / --fastsac.*, and their older flat spellings still parse
 (`LEGACY_FLAGS`: run folders' config.json commands are replayed by --resume). The budget alone stays open: with
-neither --seconds nor --steps, the preset's (`preset_budget`: cpu 4 h, paper the paper's iterations as steps).
+neither --seconds nor --steps, the preset's (`preset_budget`: cpu 4 h on G1, 8 h on T1 and K1; paper the paper's iterations as steps).
 """
 
 from __future__ import annotations
@@ -37,8 +37,15 @@ HSlipLevel = Literal["global", "upper", "lower"]
 PAPER_ITERATIONS: dict[str, int] = {"g1": 50_000, "t1": 100_000, "k1": 100_000}
 # The cpu preset's budget: its measured time-to-run on 2 cores. Three RNG seeds of the README's command met the
 # running target (32 envs x 20 s, walking check included) at 2.61, 3.88 and 4.00 h, two runs sharing the cores
-# (zoo/learning_speed/time_to_run.json). `--seconds 300` is the quick look.
+# (zoo/learning_speed/time_to_run.json). `--seconds 300` is the quick look. It was measured on G1; another robot
+# gets it scaled by the paper's iterations against G1's (T1 and K1: 100K / 50K, so 8 h), a per-robot value of the
+# paper's table, not a tuning (`cpu_seconds`).
 CPU_SECONDS = 14400.0
+
+
+def cpu_seconds(robot: str) -> float:
+    """The cpu preset's budget for ``robot``: G1's measured time to run x the paper's iterations ratio to G1."""
+    return CPU_SECONDS * PAPER_ITERATIONS[robot.split("_")[0]] / PAPER_ITERATIONS["g1"]
 
 
 @dataclass(frozen=True)
@@ -150,7 +157,8 @@ class Grow:
     (benchmarks/learning_speed.py)."""
     seconds: float | None = None
     """Wall-clock budget of the run, resumes included. With neither --seconds nor --steps, the preset's budget:
-    cpu 14,400 s (4 h: the measured time-to-run on 2 cores; --seconds 300 is a quick look), paper the paper's
+    cpu 14,400 s for G1 (4 h: the measured time-to-run on 2 cores; --seconds 300 is a quick look), 28,800 s for T1
+    and K1 (x the paper's iterations ratio, 100K / 50K), paper the paper's
     iterations as --steps (G1 50,000, T1 and K1 100,000). With one of them given, only that one."""
     steps: int | None = None
     """Step budget of the run (vectorised env steps; one FastSAC iteration each), resumes included."""
@@ -258,7 +266,11 @@ class Grow:
             notes.append(f"note: --preset paper: {cfg.steps:,} steps of {cfg.env.envs} envs, the paper's {family} "
                          "training iterations (--seconds or --steps to change)")
         if self.seconds is None and self.steps is None and self.preset == "cpu":
-            notes.append(f"note: --preset cpu: {cfg.seconds / 3600:g} h, its measured time to run on 2 cores "
+            family = cfg.env.robot.split("_")[0]
+            scaled = "" if family == "g1" else (
+                f" (G1's {CPU_SECONDS / 3600:g} h x the paper's {family.upper()} / G1 iterations, "
+                f"{PAPER_ITERATIONS[family] // 1000}K / {PAPER_ITERATIONS['g1'] // 1000}K)")
+            notes.append(f"note: --preset cpu: {cfg.seconds / 3600:g} h, its measured time to run on 2 cores{scaled} "
                          "(--seconds 300 for a 5-minute look; Ctrl-C saves, --resume continues)")
         return notes
 
@@ -308,11 +320,12 @@ def summary_speeds(max_speed: float) -> tuple[float, ...]:
 
 
 def preset_budget(preset: str, robot: str) -> dict[str, Any]:
-    """The budget a run gets when given neither --seconds nor --steps: cpu 14,400 s of wall-clock (the time-to-run); paper the
-    paper's iterations for the robot's family as env steps (G1 50,000, T1 and K1 100,000)."""
+    """The budget a run gets when given neither --seconds nor --steps: cpu the time-to-run in wall-clock seconds
+    (`cpu_seconds`: G1 14,400, T1 and K1 28,800); paper the paper's iterations for the robot's family as env steps
+    (G1 50,000, T1 and K1 100,000)."""
     if preset == "paper":
         return {"steps": PAPER_ITERATIONS[robot.split("_")[0]]}
-    return {"seconds": CPU_SECONDS}
+    return {"seconds": cpu_seconds(robot)}
 
 
 # The flat options of `gaitspan grow` before its learner parts, as run folders' config.json commands spell them
