@@ -17,7 +17,8 @@ from gaitspan.policies.loading import load_policy
 from gaitspan.rewards.state import leg_lengths
 
 
-def main(robot: str, policy_path: str, speed: float, envs: int) -> None:
+def fixed_command_env(robot: str, policy_path: str, speed: float, envs: int):
+    """A randomisation-free env holding forward command ``speed``, the policy loaded for it; returns (env, policy)."""
     torch.set_num_threads(1)
     cfg = EnvConfig(robot=robot, num_envs=envs, nthread=1, episode_s=20.0,
                     commands=CommandConfig(resample_s=float("inf"), standing_prob=0.0))
@@ -28,6 +29,20 @@ def main(robot: str, policy_path: str, speed: float, envs: int) -> None:
     command = torch.zeros(envs, 3)
     command[:, 0] = speed
     env.set_fixed_command(command)
+    return env, policy
+
+
+def parse_args(argv: list[str]) -> tuple[str, str, float, int]:
+    """ROBOT POLICY [SPEED] [--envs N]"""
+    args = [a for a in argv if not a.startswith("--")]
+    n = int(argv[argv.index("--envs") + 1]) if "--envs" in argv else 8
+    if "--envs" in argv:
+        args.remove(str(n))
+    return args[0], args[1], float(args[2]) if len(args) > 2 else 2.0, n
+
+
+def main(robot: str, policy_path: str, speed: float, envs: int) -> None:
+    env, policy = fixed_command_env(robot, policy_path, speed, envs)
     obs, _ = env.reset()
     lengths, fell, vel = [], torch.zeros(envs, dtype=torch.bool), []
     steps, skip = int(round(10.0 / env.dt)), int(round(5.0 / env.dt))
@@ -50,8 +65,4 @@ def main(robot: str, policy_path: str, speed: float, envs: int) -> None:
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    n = int(sys.argv[sys.argv.index("--envs") + 1]) if "--envs" in sys.argv else 8
-    if "--envs" in sys.argv:
-        args.remove(str(n))
-    main(args[0], args[1], float(args[2]) if len(args) > 2 else 2.0, n)
+    main(*parse_args(sys.argv[1:]))

@@ -9,26 +9,14 @@ import sys
 
 import torch
 
-from gaitspan.envs.commands import CommandConfig
-from gaitspan.envs.locomotion import EnvConfig, LocomotionEnv
-from gaitspan.eval.sweep import match_observation
-from gaitspan.policies.loading import load_policy
 from gaitspan.rewards.state import leg_lengths
+from leg_range_at_speed import fixed_command_env, parse_args  # notes/probes/, run from the repository root
 
 
 def main(robot: str, policy_path: str, speed: float, envs: int) -> None:
-    torch.set_num_threads(1)
-    cfg = EnvConfig(robot=robot, num_envs=envs, nthread=1, episode_s=20.0,
-                    commands=CommandConfig(resample_s=float("inf"), standing_prob=0.0))
-    cfg.randomization.enabled = False
-    env = LocomotionEnv(cfg)
-    policy = load_policy(policy_path, env)
-    match_observation(env, policy)
-    command = torch.zeros(envs, 3)
-    command[:, 0] = speed
-    env.set_fixed_command(command)
+    env, policy = fixed_command_env(robot, policy_path, speed, envs)
     obs, _ = env.reset()
-    comp, reb, net, start = (torch.zeros(envs, 3, 2) for _ in range(4))
+    comp, reb, start = (torch.zeros(envs, 3, 2) for _ in range(3))
     totals = {"comp": torch.zeros(3), "reb": torch.zeros(3), "net": torch.zeros(3), "stances": 0}
     prev_len, prev_contact = None, None
     with torch.no_grad():
@@ -62,8 +50,4 @@ def main(robot: str, policy_path: str, speed: float, envs: int) -> None:
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    n = int(sys.argv[sys.argv.index("--envs") + 1]) if "--envs" in sys.argv else 8
-    if "--envs" in sys.argv:
-        args.remove(str(n))
-    main(args[0], args[1], float(args[2]) if len(args) > 2 else 2.0, n)
+    main(*parse_args(sys.argv[1:]))
