@@ -1,6 +1,6 @@
 """Make a zoo entry from a training run, for any robot: the policy, its ONNX, config, train.json, a 32-env eval
-beside its seed, curves and (for a grown policy) its HTML report under zoo/reports/<entry without _cpu>/ (zoo/reports/g1_29dof_gaitspan/ for
-zoo/g1_29dof_gaitspan_cpu/).
+beside its seed, curves and (for a grown policy) its HTML report under zoo/reports/<entry without _cpu>/
+(zoo/reports/g1_29dof_gaitspan/ for zoo/g1_29dof_gaitspan_cpu/).
 
     python benchmarks/zoo_entry.py grown RUN_DIR SNAPSHOT.pt [--out zoo/<robot>_gaitspan_cpu] [--no-report]
     python benchmarks/zoo_entry.py seed RUN_DIR [--out zoo/<robot>_seed_cpu]

@@ -9,7 +9,8 @@ A preset is a whole `Grow` (`PRESETS`): `--preset` picks the instance every othe
 that preset's values. The env, rewards and actor options keep the flags they had before the parts existed (--robot,
 --envs, --variant, ...); the learners' are --ppo.* / --fastsac.*, and their older flat spellings still parse
 (`LEGACY_FLAGS`: run folders' config.json commands are replayed by --resume). The budget alone stays open: with
-neither --seconds nor --steps, the preset's (`preset_budget`: cpu 4 h on G1, 8 h on T1 and K1; paper the paper's iterations as steps).
+neither --seconds nor --steps, the preset's (`preset_budget`: cpu 4 h on G1, 8 h on T1 and K1; paper the paper's
+iterations as steps).
 """
 
 from __future__ import annotations
