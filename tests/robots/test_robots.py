@@ -312,6 +312,19 @@ def test_summary_and_table():
     assert "kp/kd sources:" in table and table.count("ONNX metadata") >= 2  # every embodiment's gains documented
 
 
+def test_settings_table_shows_the_papers_per_robot_values():
+    from gaitspan.commands.utilities import robot_settings_table
+
+    rows = {line.split()[0]: line.split() for line in robot_settings_table().splitlines()[3:]}
+    assert set(rows) == set(EXPECTED_DOF)
+    # The paper's Robot-specific configurations table: h*, d*, iterations (T1 0.68/0.15/100K, K1 0.58/0.15/100K,
+    # G1 0.75/0.20/50K), and the cpu budget in proportion to the iterations.
+    assert rows["t1_29dof"][1:5] == ["0.68", "0.15", "100K", "8"]
+    assert rows["k1_22dof"][1:5] == ["0.58", "0.15", "100K", "8"]
+    assert rows["g1_23dof"][1:5] == ["0.75", "0.20", "50K", "4"]
+    assert "released" in " ".join(rows["g1_29dof"]) and "released" not in " ".join(rows["k1_22dof"])
+
+
 @pytest.mark.parametrize(("name", "reference_speed"), [("g1_29dof", 0.74), ("t1_29dof", 0.77)])
 def test_released_seed_walks_as_documented(name, reference_speed):
     """The seed, run with the conventions of seeds/README.md, walks at the speed measured there (cmd 1 m/s,

@@ -39,7 +39,31 @@ class Robots:
         from gaitspan.robots.model import robots_table
 
         print(robots_table())
+        print()
+        print(robot_settings_table())
         return 0
+
+
+def robot_settings_table() -> str:
+    """The paper's per-robot settings (h*, d*, training iterations) with the cpu preset's budget and the walking
+    seed each robot grows from, one row per robot."""
+    from gaitspan.assets import manifest
+    from gaitspan.config.grow import PAPER_ITERATIONS, cpu_seconds
+    from gaitspan.robots.configs import ROBOTS
+
+    released = manifest()
+    head = f"{'robot':<10} {'h* m':>5} {'d* m':>5} {'paper iters':>11} {'cpu budget':>10}  walking seed"
+    lines = ["per-robot settings (paper appendix, Robot-specific configurations):", head, "-" * len(head)]
+    for name, spec in ROBOTS.items():
+        if f"seeds/holosoma/fastsac_{name}.onnx" in released:
+            seed = "released (Holosoma FastSAC)"
+        else:
+            zoo = Path("zoo") / f"{name}_seed_cpu" / "seed.onnx"
+            seed = f"{zoo} (project)" if zoo.is_file() else "none: gaitspan train-seed, or --seed-policy"
+        iters = PAPER_ITERATIONS[name.split("_")[0]]
+        lines.append(f"{name:<10} {spec.base_height_target:>5.2f} {spec.close_feet_threshold:>5.2f} "
+                     f"{iters // 1000:>10}K {cpu_seconds(name) / 3600:>9.0f} h  {seed}")
+    return "\n".join(lines)
 
 
 @dataclass
