@@ -234,7 +234,7 @@ def test_every_compare_option_has_its_own_help(help_entries):
                           timeout=60)
     assert done.returncode == 0, done.stderr
     entries = help_entries(done.stdout)
-    assert {"--methods", "--budget-seconds", "--steps", "--eval-envs", "--speeds", "--out", "--seed-policy",
+    assert {"--methods", "--seconds", "--steps", "--eval-envs", "--speeds", "--out", "--seed-policy",
             "--terrain", "--backend", "--device", "--repeats"} <= set(entries)
     assert "released Holosoma seed" in entries["--seed-policy"] and "_rK" in entries["--repeats"]
     for flag, text in entries.items():

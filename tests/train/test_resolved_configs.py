@@ -82,7 +82,7 @@ GROW_COMMANDS = RUN_COMMANDS + FLAG_COMMANDS
 COMPARE_COMMANDS = [
     "--steps 240",
     "--steps 240 --seed 3 --envs 64 --threads 1 --torch-threads 1 --actor-warmup-updates 5",
-    "--preset paper --budget-seconds 600 --terrain mixed",
+    "--preset paper --seconds 600 --terrain mixed",
     "--preset paper --algo ppo --steps 24 --seed-policy zoo/seed.onnx --device cpu",
 ]
 

@@ -116,7 +116,7 @@ class Compare:
     seed_policy: Path | None = None
     """Seed policy (.onnx or a project seed .pt) of every method that uses one (the GaitSpan ablations, finetune,
     amp's motion data, the seed's own evaluation); default: the robot's released Holosoma seed."""
-    budget_seconds: float | None = None
+    seconds: float | None = None
     """Training wall-clock per method [s] (multi_experts: split over its experts); resumes included."""
     steps: int | None = None
     """Training budget per method in vectorised env steps instead (or as well), e.g. for smoke tests."""

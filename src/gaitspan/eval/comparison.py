@@ -211,8 +211,8 @@ def _seeds_text(cfg: Compare) -> str:
 
 def _budget_text(cfg: Compare) -> str:
     parts = []
-    if cfg.budget_seconds is not None:
-        parts.append(f"{cfg.budget_seconds:g} s of training wall-clock")
+    if cfg.seconds is not None:
+        parts.append(f"{cfg.seconds:g} s of training wall-clock")
     if cfg.steps is not None:
         parts.append(f"{cfg.steps} vectorised env steps")
     algo = cfg.algo or PRESETS[cfg.preset].algo

@@ -45,10 +45,10 @@ class CompareError(GaitSpanError, ValueError):
 def check_compare(cfg: Compare) -> None:
     """Raise CompareError (one line) for options no comparison can run with; BackendUnavailableError for a missing
     backend."""
-    if cfg.budget_seconds is None and cfg.steps is None:
-        raise CompareError("no budget: give --budget-seconds or --steps (or both)")
-    if cfg.budget_seconds is not None and not cfg.budget_seconds > 0:
-        raise CompareError(f"--budget-seconds must be positive, got {cfg.budget_seconds:g}")
+    if cfg.seconds is None and cfg.steps is None:
+        raise CompareError("no budget: give --seconds or --steps (or both)")
+    if cfg.seconds is not None and not cfg.seconds > 0:
+        raise CompareError(f"--seconds must be positive, got {cfg.seconds:g}")
     if not cfg.methods:
         raise CompareError("--methods needs at least one method")
     if cfg.repeats < 1:
@@ -103,7 +103,7 @@ def grow_config(cfg: Compare, method: str, out: Path, repeat: int = 0) -> Grow:
         base.fastsac, actor_warmup_updates=cfg.actor_warmup_updates)
     # One learner for every method, the preset's (cpu: PPO, the fastest CPU path; paper: FastSAC), or --algo.
     grow = dataclasses.replace(base, seed_policy=cfg.seed_policy, seed=repeat_seed(cfg, repeat),
-                               algo=cfg.algo or base.algo, seconds=cfg.budget_seconds, steps=cfg.steps, env=env,
+                               algo=cfg.algo or base.algo, seconds=cfg.seconds, steps=cfg.steps, env=env,
                                fastsac=fastsac, torch_threads=cfg.torch_threads, summary=False, resume=True, out=out,
                                progress=cfg.progress)
     return replaced(grow, GROW_FLAGS.get(method, {}))
@@ -147,9 +147,9 @@ def train_method(cfg: Compare, method: str, repeat: int = 0, probe: SnapshotProb
         return {"policy": seed_policy_path(cfg), "status": "frozen seed (evaluated only)"}
     out = run_dir(cfg, method, repeat)
     policy = out / "policy.pt"
-    if run_name(cfg, method) != method and budget_spent(out, cfg.steps, cfg.budget_seconds):
+    if run_name(cfg, method) != method and budget_spent(out, cfg.steps, cfg.seconds):
         return {"policy": policy, "status": f"{out.name}'s run (the same flags)"}
-    if budget_spent(out, cfg.steps, cfg.budget_seconds):
+    if budget_spent(out, cfg.steps, cfg.seconds):
         return {"policy": policy, "status": "skipped (budget spent)"}
     try:
         with folder_lock(out):  # a second compare process trains other methods (or repeats) meanwhile
@@ -176,11 +176,11 @@ def _train_locked(cfg: Compare, method: str, repeat: int, policy: Path, probe: S
         trainers = {"scratch": train_scratch, "scratch_residual": train_scratch_residual, "finetune": train_finetune}
         code = trainers[method](grow.resolved())
     if code == INTERRUPTED or (code == 0 and method != "multi_experts" and policy.is_file()
-                               and not budget_reached(train_entry(policy), cfg.steps, cfg.budget_seconds)):
+                               and not budget_reached(train_entry(policy), cfg.steps, cfg.seconds)):
         return {"policy": None, "status": "interrupted"}  # its run stopped before the budget: resume later
     if code != 0 or not policy.is_file():
         return {"policy": policy if policy.is_file() else None, "status": f"failed (exit code {code})"}
-    mark_budget(out, cfg.steps, cfg.budget_seconds)
+    mark_budget(out, cfg.steps, cfg.seconds)
     return {"policy": policy, "status": f"trained ({time.perf_counter() - start:.0f} s this call)"}
 
 
