@@ -1,6 +1,6 @@
 """Per-term reward sums (per second) of a policy at fixed commanded speeds, under the growth objective.
 
-    python notes/probes/reward_terms_at_speed.py POLICY.pt [--speeds 0.5 1.0 2.0]
+    python notes/probes/reward_terms_at_speed.py POLICY.pt [--robot R] [--speeds 0.5 1.0 2.0] [--comp-share S] [--after-flight]
 Shows which terms pay and which cost at each speed (why a policy stops short of a fast command).
 """
 import argparse
@@ -15,16 +15,19 @@ from gaitspan.rewards.task import reward_terms
 
 p = argparse.ArgumentParser()
 p.add_argument("policy")
+p.add_argument("--robot", default="g1_29dof")
+p.add_argument("--after-flight", action="store_true", help="grow --hslip-stance-after-flight")
+p.add_argument("--comp-share", type=float, default=1.0, help="H-SLIP compression share (grow --hslip-comp-share)")
 p.add_argument("--speeds", type=float, nargs="+", default=[0.5, 1.0, 2.0])
 p.add_argument("--envs", type=int, default=8)
 p.add_argument("--seconds", type=float, default=10.0)
 p.add_argument("--relative-sigma", type=float, default=1.0)
 args = p.parse_args()
 torch.set_num_threads(1)
-cfg = SweepConfig(robot="g1_29dof", speeds=tuple(args.speeds), envs_per_speed=args.envs, seconds=args.seconds,
+cfg = SweepConfig(robot=args.robot, speeds=tuple(args.speeds), envs_per_speed=args.envs, seconds=args.seconds,
                   nthread=1)
 env = sweep_env(cfg)
-env.cfg.rewards = TaskRewardConfig(hslip=HSlipConfig(), lin_vel_sigma_speed_ref=args.relative_sigma,
+env.cfg.rewards = TaskRewardConfig(hslip=HSlipConfig(comp_share=args.comp_share, stance_after_flight=args.after_flight), lin_vel_sigma_speed_ref=args.relative_sigma,
                                    feet_phase_seed_gated=True)
 env.rewards = RewardManager(reward_terms(env.cfg.rewards), env.dt, env.num_envs, env.device)
 policy = load_policy(args.policy, env)

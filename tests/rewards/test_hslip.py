@@ -12,6 +12,7 @@ from gaitspan.rewards.hslip import (
     flight,
     hslip_reward_terms,
     leg_length_rate,
+    next_stance_after_flight,
     rebound,
     stance_slip,
     touchdown,
@@ -80,6 +81,33 @@ def test_state_level_compression_and_rebound():
         assert torch.allclose(lengthening[f"comp_{level}"], torch.zeros(N))
     airborne = replace(_moving_legs(-0.01), foot_contact=torch.zeros(N, 2, dtype=torch.bool))
     assert torch.allclose(raw_levels(airborne)["comp_global"], torch.zeros(N))
+
+
+def test_stance_after_flight_counts_only_stances_that_began_in_the_air():
+    """With stance_after_flight, a foot's compression and rebound count only while its stance began from flight;
+    off (the paper's terms), every stance counts."""
+    shortening, lengthening = _moving_legs(-0.01), _moving_legs(+0.01)
+    from_flight = torch.tensor([[True, False], [False, False]])  # env 0: left stance began in the air
+    on, off = HSlipConfig(stance_after_flight=True), HSlipConfig()
+    for s, term in ((shortening, "global_slip_comp"), (lengthening, "global_slip_reb")):
+        one_leg = hslip_parts(replace(s, stance_after_flight=from_flight), on)[term]
+        both_legs = hslip_parts(replace(s, stance_after_flight=from_flight), off)[term]
+        assert torch.allclose(one_leg, torch.tensor([0.5, 0.0]) * both_legs)  # env 0: one of two legs; env 1: none
+        assert torch.allclose(hslip_parts(s, on)[term], torch.zeros(N))  # no flag recorded: no stance counts
+
+
+def test_stance_after_flight_flag_set_at_touchdown_from_the_air_held_cleared_at_lift_off():
+    b = lambda *rows: torch.tensor(rows, dtype=torch.bool)
+    flags = torch.zeros(1, 2, dtype=torch.bool)
+    # (contact now, contact before, flight time before): left lands from the air, then holds, then lifts off;
+    # right lands from a walk (left still on the ground the step before): never flagged.
+    steps = [(b([True, False]), b([False, False]), 0.04, [True, False]),
+             (b([True, False]), b([True, False]), 0.0, [True, False]),
+             (b([True, True]), b([True, False]), 0.0, [True, False]),
+             (b([False, True]), b([True, True]), 0.0, [False, False])]
+    for contact, last, t_air, expected in steps:
+        flags = next_stance_after_flight(flags, contact, last, torch.tensor([t_air]))
+        assert flags.tolist() == [expected]
 
 
 def test_rebound_is_scaled_by_the_tracking_gate():

@@ -70,6 +70,8 @@ FLAG_COMMANDS = [
     "--residual-range 0.3 --residual-range-run 2.0 --residual-log-std-init -3.0",
     "--preset paper --residual-range 0.5",
     "--tracking-sigma-speed-ref 0 --feet-phase always",
+    "--hslip-comp-share 0.5",
+    "--hslip-stance-after-flight",
     "--preset paper --tracking-sigma-speed-ref 1.0 --feet-phase walking",
     "--terrain mixed --no-randomization --envs 64 --threads 2 --seed 7",
     "--steps 100",

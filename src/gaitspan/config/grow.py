@@ -91,6 +91,9 @@ class GrowRewards:
     hslip_comp_share: float = 1.0
     """H-SLIP compression weight per level as a share of the table's W_x (rebound keeps W_x): below 1, a stance
     leg that shortens without lengthening again before lift-off earns less than one that rebounds."""
+    hslip_stance_after_flight: bool = False
+    """H-SLIP compression and rebound count only in stances that began from a flight phase: the paper's terms pay
+    leg-length change in every stance, so per second they pay cadence, and a fast shuffle earns them like a run."""
 
     def __post_init__(self) -> None:
         check_term_names("task", "--task-disabled", self.task_disabled)
@@ -217,7 +220,8 @@ class Grow:
         rewards, levels = self.rewards, self.rewards.hslip_levels
         hslip = None if self.ablation == "gaitwave_only" else HSlipConfig(
             use_global="global" in levels, use_upper="upper" in levels, use_lower="lower" in levels,
-            comp_share=rewards.hslip_comp_share, disabled=rewards.hslip_disabled)
+            comp_share=rewards.hslip_comp_share, stance_after_flight=rewards.hslip_stance_after_flight,
+            disabled=rewards.hslip_disabled)
         return TaskRewardConfig(hslip=hslip, lin_vel_sigma_speed_ref=rewards.tracking_sigma_speed_ref,
                                 feet_phase_seed_gated=rewards.feet_phase == "walking", gate=GateConfig(),
                                 disabled=rewards.task_disabled)

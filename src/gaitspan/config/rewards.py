@@ -75,6 +75,10 @@ class HSlipConfig:
     use_lower: bool = True
     comp_share: float = 1.0  # split of W_x into compression / rebound weights (ours: both = W_x)
     reb_share: float = 1.0
+    # Count a stance's compression and rebound only when the stance began from a flight phase (no foot on the
+    # ground the step before its touchdown). Off = the paper's terms, which pay leg-length change in every stance,
+    # so per second they pay cadence: a fast shuffle earns them like a run (DESIGN-NOTES, T1).
+    stance_after_flight: bool = False
     touchdown: float = 2.0  # w_td (ours; the paper gives no number)
     stance_slip: float = -1.0  # w_slip, per m/s of command-orthogonal stance foot speed (ours)
     sigma_track: float = 0.5  # m/s, rebound tracking gate

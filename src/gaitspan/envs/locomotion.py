@@ -23,6 +23,7 @@ from gaitspan.envs.randomization import (
 )
 from gaitspan.envs.vec_env import ActorParts
 from gaitspan.rewards.state import RewardState, leg_lengths
+from gaitspan.rewards.hslip import next_stance_after_flight
 from gaitspan.rewards.manager import RewardManager
 from gaitspan.rewards.task import disabled_terms, reward_terms, step_gates
 from gaitspan.robots import RobotSpec, build_model, get_robot
@@ -77,6 +78,7 @@ class LocomotionEnv:
         self.flight_time = torch.zeros(n, device=dev)
         self.foot_contact = torch.zeros(n, 2, dtype=torch.bool, device=dev)
         self.last_foot_contact = torch.zeros_like(self.foot_contact)
+        self.stance_after_flight = torch.zeros_like(self.foot_contact)  # per foot: this stance began from flight
         # The task table and H-SLIP as one manager of named terms (rewards.manager): total, terms, episode sums.
         self.rewards = RewardManager(reward_terms(cfg.rewards), self.dt, n, dev, disabled_terms(cfg.rewards))
         self.tracking_error_sum = torch.zeros(n, device=dev)  # episode integral of |v_cmd_xy - v_xy|, for the logs
@@ -228,6 +230,7 @@ class LocomotionEnv:
         self.flight_time[ids] = 0.0
         self.foot_contact[ids] = False
         self.last_foot_contact[ids] = False
+        self.stance_after_flight[ids] = False
 
     def _resample_commands(self, ids: torch.Tensor) -> None:
         if self.fixed_command is not None:
@@ -277,6 +280,8 @@ class LocomotionEnv:
         self.last_foot_contact = self.foot_contact
         self.foot_contact = self.sim.sensordata[:, self.contact_adr] > 0
         airborne = ~self.foot_contact.any(dim=1)
+        self.stance_after_flight = next_stance_after_flight(self.stance_after_flight, self.foot_contact,
+                                                            self.last_foot_contact, self.flight_time)
         self.flight_time = torch.where(airborne, self.flight_time + self.dt, torch.zeros_like(self.flight_time))
         foot_vel = (k["foot_pos"] - self._prev_foot_pos) / self.dt
         state = RewardState(
@@ -288,6 +293,7 @@ class LocomotionEnv:
             foot_projected_gravity=k["foot_projected_gravity"], knee_pos=k["knee_pos"], hip_pos=k["hip_pos"],
             sole_pos=k["sole_pos"], foot_contact=self.foot_contact, last_foot_contact=self.last_foot_contact, gait_phase=self.gait.phase,
             flight_time=self.flight_time, prev_leg_len=self._prev_leg, dt=self.dt,
+            stance_after_flight=self.stance_after_flight,
             foot_height=k["foot_pos"][..., 2] - self.foot_rest_height,
             base_height_target=self.spec.base_height_target, close_feet_threshold=self.spec.close_feet_threshold,
         )

@@ -100,13 +100,31 @@ def stance_slip(
     return (torch.linalg.vector_norm(orthogonal, dim=-1) * foot_contact).sum(-1)
 
 
-def _compression_at(s: RewardState, level: int) -> Tensor:
-    return compression(s.leg_rate[:, level : level + 1], s.foot_contact)[:, 0]  # this level's legs only
+def next_stance_after_flight(flags: Tensor, foot_contact: Tensor, last_foot_contact: Tensor,
+                             last_flight_time: Tensor) -> Tensor:
+    """(N,2) bool per foot: its current stance began from flight. Set at touchdown when the step before had no foot
+    on the ground (last_flight_time > 0), held through the stance, cleared at lift-off."""
+    touchdown = foot_contact & ~last_foot_contact
+    was_airborne = (last_flight_time > 0).unsqueeze(1).expand_as(touchdown)
+    return torch.where(touchdown, was_airborne, flags & foot_contact)
 
 
-def _tracked_rebound_at(s: RewardState, level: int, sigma_track: float) -> Tensor:
+def _stance(s: RewardState, after_flight: bool) -> Tensor:
+    """The feet whose stance counts: every foot in contact, or (after_flight) those whose stance began from flight."""
+    if not after_flight:
+        return s.foot_contact
+    if s.stance_after_flight is None:
+        return torch.zeros_like(s.foot_contact)
+    return s.foot_contact & s.stance_after_flight
+
+
+def _compression_at(s: RewardState, level: int, after_flight: bool = False) -> Tensor:
+    return compression(s.leg_rate[:, level : level + 1], _stance(s, after_flight))[:, 0]  # this level's legs only
+
+
+def _tracked_rebound_at(s: RewardState, level: int, sigma_track: float, after_flight: bool = False) -> Tensor:
     rate = s.leg_rate[:, level : level + 1]
-    return tracking_gate(s.base_lin_vel, s.command, sigma_track) * rebound(rate, s.foot_contact)[:, 0]
+    return tracking_gate(s.base_lin_vel, s.command, sigma_track) * rebound(rate, _stance(s, after_flight))[:, 0]
 
 
 def _touchdown(s: RewardState, sigma_td: float) -> Tensor:
@@ -132,9 +150,11 @@ def hslip_reward_terms(cfg: HSlipConfig) -> dict[str, RewardTerm]:
     lam = cfg.lambda_hslip
     terms: dict[str, RewardTerm] = {}
     for i, (name, w) in enumerate(zip(LEVEL_WEIGHT_NAMES, cfg.level_weights())):
-        terms[f"{name}_comp"] = RewardTerm(_compression_at, lam * cfg.comp_share * w, "dyn", {"level": i})
+        terms[f"{name}_comp"] = RewardTerm(_compression_at, lam * cfg.comp_share * w, "dyn",
+                                           {"level": i, "after_flight": cfg.stance_after_flight})
         terms[f"{name}_reb"] = RewardTerm(_tracked_rebound_at, lam * cfg.reb_share * w, "dyn",
-                                          {"level": i, "sigma_track": cfg.sigma_track})
+                                          {"level": i, "sigma_track": cfg.sigma_track,
+                                           "after_flight": cfg.stance_after_flight})
     terms["touchdown"] = RewardTerm(_touchdown, lam * cfg.touchdown, "dyn", {"sigma_td": cfg.sigma_td})
     terms["flight"] = RewardTerm(_airborne, lam * cfg.flight, "dyn")
     terms["stance_slip"] = RewardTerm(_stance_slip, lam * cfg.stance_slip, "always",

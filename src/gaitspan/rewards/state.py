@@ -58,6 +58,8 @@ class RewardState:
     base_height_target: float  # h* (m)
     close_feet_threshold: float  # d* (m)
     dt: float = 0.02  # s, control period
+    # (N,2) bool, foot i's current stance began from a flight phase (H-SLIP's stance_after_flight); None: all False
+    stance_after_flight: Tensor | None = None
     # (N,2) m, foot height above the ground for the feet-phase term; None = foot_pos z (flat floor at 0)
     foot_height: Tensor | None = None
 
@@ -96,6 +98,9 @@ class RewardState:
                 raise ValueError(f"RewardState.{name}: shape {got}, expected {shape}")
         if self.foot_contact.dtype != torch.bool or self.last_foot_contact.dtype != torch.bool:
             raise ValueError("RewardState.foot_contact / last_foot_contact must be bool")
+        if self.stance_after_flight is not None and tuple(self.stance_after_flight.shape) != (n, 2):
+            raise ValueError(f"RewardState.stance_after_flight: shape {tuple(self.stance_after_flight.shape)}, "
+                             f"expected {(n, 2)}")
         if self.foot_height is not None and tuple(self.foot_height.shape) != (n, 2):
             raise ValueError(f"RewardState.foot_height: shape {tuple(self.foot_height.shape)}, expected {(n, 2)}")
 
