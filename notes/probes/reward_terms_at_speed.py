@@ -1,6 +1,7 @@
 """Per-term reward sums (per second) of a policy at fixed commanded speeds, under the growth objective.
 
-    python notes/probes/reward_terms_at_speed.py POLICY.pt [--robot R] [--speeds 0.5 1.0 2.0] [--comp-share S] [--after-flight]
+    python notes/probes/reward_terms_at_speed.py POLICY.pt [--robot R] [--speeds 0.5 1.0 2.0]
+        [--comp-share S] [--after-flight]
 Shows which terms pay and which cost at each speed (why a policy stops short of a fast command).
 """
 import argparse
@@ -27,8 +28,8 @@ torch.set_num_threads(1)
 cfg = SweepConfig(robot=args.robot, speeds=tuple(args.speeds), envs_per_speed=args.envs, seconds=args.seconds,
                   nthread=1)
 env = sweep_env(cfg)
-env.cfg.rewards = TaskRewardConfig(hslip=HSlipConfig(comp_share=args.comp_share, stance_after_flight=args.after_flight), lin_vel_sigma_speed_ref=args.relative_sigma,
-                                   feet_phase_seed_gated=True)
+hslip = HSlipConfig(comp_share=args.comp_share, stance_after_flight=args.after_flight)
+env.cfg.rewards = TaskRewardConfig(hslip=hslip, lin_vel_sigma_speed_ref=args.relative_sigma, feet_phase_seed_gated=True)
 env.rewards = RewardManager(reward_terms(env.cfg.rewards), env.dt, env.num_envs, env.device)
 policy = load_policy(args.policy, env)
 command = torch.zeros(env.num_envs, 3)

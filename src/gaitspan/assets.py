@@ -74,6 +74,17 @@ def manifest() -> dict[str, Asset]:
 
 
 # --------------------------------------------------------------------------- where assets live
+def released_seed_asset(robot: str) -> str | None:
+    """The assets path of ``robot``'s released Holosoma walking seed, None for a robot that has none."""
+    rel = f"seeds/holosoma/fastsac_{robot}.onnx"
+    return rel if rel in manifest() else None
+
+
+def zoo_seeds(robot: str, zoo: Path = Path("zoo")) -> list[Path]:
+    """The project's own walking seeds for ``robot`` in the zoo (``zoo/<robot>_seed*/seed.onnx``), sorted."""
+    return sorted(zoo.glob(f"{robot}_seed*/seed.onnx")) if zoo.is_dir() else []
+
+
 def cache_dir() -> Path:
     """The user cache folder for assets (honours XDG_CACHE_HOME when it is an absolute path)."""
     xdg = os.environ.get("XDG_CACHE_HOME", "")

@@ -47,19 +47,18 @@ class Robots:
 def robot_settings_table() -> str:
     """The paper's per-robot settings (h*, d*, training iterations) with the cpu preset's budget and the walking
     seed each robot grows from, one row per robot."""
-    from gaitspan.assets import manifest
+    from gaitspan.assets import released_seed_asset, zoo_seeds
     from gaitspan.config.grow import PAPER_ITERATIONS, cpu_seconds
     from gaitspan.robots.configs import ROBOTS
 
-    released = manifest()
     head = f"{'robot':<10} {'h* m':>5} {'d* m':>5} {'paper iters':>11} {'cpu budget':>10}  walking seed"
     lines = ["per-robot settings (paper appendix, Robot-specific configurations):", head, "-" * len(head)]
     for name, spec in ROBOTS.items():
-        if f"seeds/holosoma/fastsac_{name}.onnx" in released:
+        if released_seed_asset(name):
             seed = "released (Holosoma FastSAC)"
         else:
-            zoo = Path("zoo") / f"{name}_seed_cpu" / "seed.onnx"
-            seed = f"{zoo} (project)" if zoo.is_file() else "none: gaitspan train-seed, or --seed-policy"
+            zoo = zoo_seeds(name)
+            seed = f"{zoo[0]} (project)" if zoo else "none: gaitspan train-seed, or --seed-policy"
         iters = PAPER_ITERATIONS[name.split("_")[0]]
         lines.append(f"{name:<10} {spec.base_height_target:>5.2f} {spec.close_feet_threshold:>5.2f} "
                      f"{iters // 1000:>10}K {cpu_seconds(name) / 3600:>9.0f} h  {seed}")

@@ -115,11 +115,11 @@ class NoSeedError(GaitSpanError, ValueError):
 def released_seed(robot: str) -> Path:
     """The robot's released Holosoma seed (found or fetched as an asset); NoSeedError naming what to do instead
     for a robot that has none."""
-    from gaitspan.assets import find_asset, manifest
+    from gaitspan.assets import find_asset, released_seed_asset, zoo_seeds
 
-    rel = f"seeds/holosoma/fastsac_{robot}.onnx"
-    if rel not in manifest():
-        zoo = sorted(Path("zoo").glob(f"{robot}_seed*/seed.onnx")) if Path("zoo").is_dir() else []
+    rel = released_seed_asset(robot)
+    if rel is None:
+        zoo = zoo_seeds(robot)
         hint = f" (the zoo has {', '.join(map(str, zoo))})" if zoo else ""
         raise NoSeedError(f"{robot} has no released walking seed: pass --seed-policy SEED.onnx|seed.pt{hint}, or "
                           f"train one with `gaitspan train-seed --robot {robot} --out runs/seed_{robot}`")
