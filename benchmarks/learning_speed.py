@@ -33,6 +33,9 @@ import torch
 
 from gaitspan.train.snapshots import list_snapshots, read_snapshot
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling script, also when loaded by path
+from gait_table import gait_table  # noqa: E402
+
 CACHE_NAME = "learning_speed.json"
 CACHE_FORMAT = "gaitspan-learning-speed-v1"
 
@@ -332,13 +335,17 @@ def collect(run_dirs: Sequence[Path], labels: Sequence[str], eval_set: EvalSet, 
 
 
 def write_outputs(summary: dict[str, Any], out_dir: Path) -> list[Path]:
-    """``out_dir``/learning_speed.json, learning_speed.png (wall-clock) and learning_speed_steps.png (env steps)."""
+    """``out_dir``/learning_speed.json, learning_speed.png (wall-clock), learning_speed_steps.png (env steps) and
+    gait_table.md (every run's gait per snapshot at 2.0 and 0.5 m/s, benchmarks/gait_table.py)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     _write_json(out_dir / "learning_speed.json", summary)
+    fast, walking = max(summary["eval"]["speeds"]), min(summary["eval"]["speeds"])
+    tables = [gait_table(r["label"], r["series"], fast, walking) for r in summary["runs"]]
+    (out_dir / "gait_table.md").write_text("\n".join(tables))
     e, targets = summary["eval"], Targets(**summary["targets"])
     note = (f"randomisation on, eval seed {e['seed']}, {e['envs']} envs per speed, {e['seconds']:g} s, "
             f"metrics after {e['warmup_s']:g} s")
-    return [out_dir / "learning_speed.json",
+    return [out_dir / "learning_speed.json", out_dir / "gait_table.md",
             plot_learning_speed(summary["runs"], out_dir / "learning_speed.png", "hours", targets, note),
             plot_learning_speed(summary["runs"], out_dir / "learning_speed_steps.png", "steps", targets, note)]
 
