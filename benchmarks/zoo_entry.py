@@ -25,9 +25,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(*args: str) -> None:
-    """Run one gaitspan command, echoing it; stop on failure."""
+    """Run one gaitspan command, echoing it; stop on failure. It runs under this interpreter (python -m gaitspan),
+    so an un-activated venv's python works too."""
     print("+", " ".join(args), flush=True)
-    subprocess.run(args, check=True, cwd=ROOT)
+    command = [sys.executable, "-m", "gaitspan", *args[1:]] if args[0] == "gaitspan" else list(args)
+    subprocess.run(command, check=True, cwd=ROOT)
 
 
 def grow_env(config: dict) -> dict:
@@ -70,7 +72,7 @@ def grown_entry(run_dir: Path, snapshot: Path, out: Path | None, report: bool, t
     (out / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     info = {"wall_clock_s": round(train["wall_clock_s"], 1), "env_steps": train["env_steps"], "algo": train["algo"],
             "preset": grow["preset"], "seed": grow["seed"], "machine": machine(), "snapshot": snapshot.name,
-            "run": run_dir.name}
+            "run": run_dir.name, "command": config.get("command")}  # the options beyond the preset
     (out / "train.json").write_text(json.dumps(info, indent=2) + "\n")
     print(json.dumps(info))
     speeds = [s for s in (0.5, 1.0, 1.5, 2.0) if s < top] + [top, round(top + 0.3, 2)]  # the last one is OOD
