@@ -116,3 +116,37 @@ def test_a_refused_command_takes_back_the_folders_it_made(tmp_path):
             ensure_writable(tmp_path / "kept")
             raise KeyboardInterrupt
     assert (tmp_path / "kept").is_dir()
+
+
+def test_resume_under_other_options_is_refused_naming_them_and_the_runs_command(tmp_path, capsys):
+    import dataclasses
+    import json
+
+    from gaitspan.cli import main
+    from gaitspan.config.grow import Grow
+
+    saved = dataclasses.asdict(Grow(out=tmp_path).resolved())
+    saved["rewards"]["hslip_stance_after_flight"] = True
+    config = {"command": f"gaitspan grow --hslip-stance-after-flight --out {tmp_path}", "grow": saved}
+    (tmp_path / "config.json").write_text(json.dumps(config, default=str))
+    (tmp_path / "last.pt").write_bytes(b"checkpoint")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert main(["grow", "--resume", "--seconds", "60", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "rewards.hslip-stance-after-flight was True, now False" in err
+    assert f"gaitspan grow --hslip-stance-after-flight --out {tmp_path}" in err and "--overwrite" in err
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing touched, no lock left
+
+
+def test_changed_options_ignore_the_budget_and_threads_and_read_old_folders_by_their_old_values():
+    from gaitspan.run_folder import changed_options
+
+    saved = {"seed": 0, "seconds": 14400.0, "env": {"threads": 1, "robot": "t1_29dof"},
+             "rewards": {"tracking_sigma_speed_ref": 1.0}}  # written before the H-SLIP options existed
+    now = {"seed": 0, "seconds": 28800.0, "env": {"threads": 2, "robot": "t1_29dof"},
+           "rewards": {"tracking_sigma_speed_ref": 1.0, "hslip_stance_after_flight": False, "hslip_comp_share": 1.0,
+                       "an_option_added_later": 3}}
+    assert changed_options(saved, now) == []  # a longer budget, more threads, options at their old values
+    now["rewards"]["hslip_stance_after_flight"] = True  # e.g. a preset whose default changed since
+    now["seed"] = 1
+    assert changed_options(saved, now) == [("seed", 0, 1), ("rewards.hslip_stance_after_flight", False, True)]

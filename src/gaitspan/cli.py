@@ -14,6 +14,7 @@ session's end) is taken as Ctrl-C, so a background run, which ignores SIGINT, st
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import os
 import signal
@@ -136,6 +137,11 @@ def run_command(cmd) -> int:
     from gaitspan.run_folder import claimed_run_folder, discarded_when_refused
 
     check_seed_first(cmd)
+    if cmd.resume and isinstance(cmd, (Grow, TrainSeed)):
+        from gaitspan.run_folder import check_resumed_options
+
+        check_resumed_options(cmd.out, "grow" if isinstance(cmd, Grow) else "train_seed",
+                              dataclasses.asdict(cmd.resolved()))
     checkpoints = ("compare.json", "*/last.pt") if isinstance(cmd, Compare) else ("last.pt",)
     with discarded_when_refused(cmd.out), claimed_run_folder(  # a seed refused at start leaves no empty run folder
             cmd.out, resume=cmd.resume, overwrite=cmd.overwrite, checkpoints=checkpoints,

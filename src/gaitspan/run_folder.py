@@ -156,3 +156,69 @@ def claimed_run_folder(folder: Path, *, resume: bool, overwrite: bool, checkpoin
                 if path != held and path.name != LOCK_NAME:
                     shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
         yield folder
+
+
+# ----------------------------------------------------------------------------------------- resumed options
+# Options a resumed run may change: its budget, where it logs, how it shows progress and the threads or device it
+# runs on. Anything else changes what the run learns, so `--resume` with another value is refused.
+RUNTIME_OPTIONS = frozenset({
+    "seconds", "steps", "resume", "overwrite", "checkpoint_minutes", "snapshot_minutes", "progress", "snapshot_probe",
+    "summary", "out", "torch_threads", "threads", "backend", "device", "env.threads", "env.backend", "env.device",
+})
+# The value an option had, in effect, before it existed: a run folder written by older code lacks the option, and
+# is compared as if it held this value (`changed_options`).
+VALUES_BEFORE_OPTION = {"rewards.hslip_comp_share": 1.0, "rewards.hslip_stance_after_flight": False}
+
+
+def _flat(config: dict, prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flat(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def changed_options(saved: dict, now: dict) -> list[tuple[str, object, object]]:
+    """(option, saved value, value now) for every option outside `RUNTIME_OPTIONS` that differs, in config.json's
+    JSON form (``now`` is converted the same way). An option the saved run lacks is compared with
+    `VALUES_BEFORE_OPTION`, else skipped (it did not exist, and what it does now cannot be told)."""
+    import json
+
+    saved_flat, now_flat = _flat(saved), _flat(json.loads(json.dumps(now, default=str)))
+    changes = []
+    for name, value in now_flat.items():
+        if name in RUNTIME_OPTIONS:
+            continue
+        if name in saved_flat:
+            before = saved_flat[name]
+        elif name in VALUES_BEFORE_OPTION:
+            before = VALUES_BEFORE_OPTION[name]
+        else:
+            continue
+        if before != value:
+            changes.append((name, before, value))
+    return changes
+
+
+def check_resumed_options(folder: Path, section: str, now: dict) -> None:
+    """RunFolderError when ``--resume`` would continue the run in ``folder`` under other options than it started
+    with (config.json's ``section``: "grow" or "train_seed"), e.g. after a preset's default changed: the message
+    names each option and the run's own command. Nothing to compare (no config.json, another command's): no check."""
+    import json
+
+    path = Path(folder) / "config.json"
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return
+    if not isinstance(saved.get(section), dict):
+        return
+    changes = changed_options(saved[section], now)
+    if changes:
+        listed = "; ".join(f"{name.replace('_', '-')} was {before!r}, now {value!r}" for name, before, value in changes)
+        raise RunFolderError(f"--resume: {folder} was started with other options ({listed}): resume it with the "
+                             f"options it started with (its command: {saved.get('command', 'see config.json')}), or "
+                             "pass --overwrite to start a new run")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -14,6 +15,7 @@ from gaitspan.config.robots import RobotName
 # to stand at command 0 and fell within 0.8 s of any other (notes/probes/k1_reward_rates.py). Half the sigma,
 # a quarter of that cost: +1.8 /s.
 SEED_PPO_INIT_NOISE_LOG_STD = -2.7
+DEFAULT_ENVS = {"fastsac": 128, "ppo": 256}
 
 
 @dataclass
@@ -62,3 +64,7 @@ class TrainSeed:
     """Minutes between checkpoints (written atomically)."""
     out: Path = Path("runs/seed")
     """Run folder: TensorBoard logs, checkpoints, config.json, seed.pt and seed.onnx."""
+
+    def resolved(self) -> TrainSeed:
+        """This config with --envs filled in from the learner's default (`DEFAULT_ENVS`) where none is given."""
+        return self if self.envs is not None else dataclasses.replace(self, envs=DEFAULT_ENVS[self.algo])

@@ -23,14 +23,10 @@ from gaitspan.train.runner_base import RunConfig, write_run_config
 from gaitspan.config.train_seed import TrainSeed
 
 
-DEFAULT_ENVS = {"fastsac": 128, "ppo": 256}
-
-
 def train_seed(cfg: TrainSeed) -> int:
     """Run `gaitspan train-seed`: FastSAC or PPO on the walking objective, then export the deterministic actor
     as seed.pt / seed.onnx. Returns the exit code (1: NaN guard, 130: interrupted, the files still written)."""
-    if cfg.envs is None:
-        cfg = dataclasses.replace(cfg, envs=DEFAULT_ENVS[cfg.algo])
+    cfg = cfg.resolved()
     env = LocomotionEnv(seed_env_config(cfg))
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
