@@ -126,15 +126,15 @@ def test_resume_under_other_options_is_refused_naming_them_and_the_runs_command(
     from gaitspan.config.grow import Grow
 
     saved = dataclasses.asdict(Grow(out=tmp_path).resolved())
-    saved["rewards"]["hslip_stance_after_flight"] = True
-    config = {"command": f"gaitspan grow --hslip-stance-after-flight --out {tmp_path}", "grow": saved}
+    saved["rewards"]["hslip_comp_share"] = 0.5
+    config = {"command": f"gaitspan grow --hslip-comp-share 0.5 --out {tmp_path}", "grow": saved}
     (tmp_path / "config.json").write_text(json.dumps(config, default=str))
     (tmp_path / "last.pt").write_bytes(b"checkpoint")
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     assert main(["grow", "--resume", "--seconds", "60", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "rewards.hslip-stance-after-flight was True, now False" in err
-    assert f"gaitspan grow --hslip-stance-after-flight --out {tmp_path}" in err and "--overwrite" in err
+    assert err.count("\n") == 0 and "rewards.hslip-comp-share was 0.5, now 1.0" in err
+    assert f"gaitspan grow --hslip-comp-share 0.5 --out {tmp_path}" in err and "--overwrite" in err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing touched, no lock left
 
 
