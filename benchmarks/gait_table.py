@@ -4,7 +4,7 @@
 
 Reads ``RUN_DIR/learning_speed.json`` (written by benchmarks/learning_speed.py) and prints, per snapshot:
 wall-clock hours, env steps, then at ``--speed`` tracking error, mean flight time, flight fraction, stride
-frequency, duty factor, mean power and fall rate, and at ``--walking`` tracking error and mean flight time.
+frequency, touchdown asymmetry, duty factor, mean power and fall rate, and at ``--walking`` tracking error and mean flight time.
 learning_speed.py writes the same table for every run it overlays (``gait_table.md`` in its ``--out``).
 A learning curve says *when* a run reaches the target; this table says *how* its gait got there (a run can
 track 2.0 m/s with a shuffle: flight fraction and duty factor tell it from a run).
@@ -21,15 +21,22 @@ from typing import Sequence
 CACHE_NAME = "learning_speed.json"
 COLUMNS = (  # (header, metric name, decimals) at the fast speed
     ("tracking", "tracking_error", 3), ("flight s", "mean_flight_time", 3), ("flight frac", "flight_fraction", 3),
-    ("strides/s", "stride_frequency", 2), ("duty", "duty_factor", 2), ("power W", "mean_power", 0),
+    ("strides/s", "stride_frequency", 2), ("asymmetry", "touchdown_asymmetry", 2), ("duty", "duty_factor", 2),
+    ("power W", "mean_power", 0),
     ("falls", "fall_rate", 2),
 )
 WALKING_COLUMNS = (("tracking", "tracking_error", 3), ("flight s", "mean_flight_time", 3))
 
 
+OLD_STRIDES = "\u2020"  # marks a stride frequency cached before session 12, when every contact onset counted
+
+
 def _cell(metrics: dict | None, name: str, decimals: int) -> str:
     value = None if metrics is None else metrics.get(name)
-    return "-" if value is None else f"{value:.{decimals}f}"
+    if value is None:
+        return "-"
+    old = name == "stride_frequency" and "touchdown_asymmetry" not in metrics
+    return f"{value:.{decimals}f}" + (OLD_STRIDES if old else "")
 
 
 def gait_rows(series: Sequence[dict], speed: float = 2.0, walking: float = 0.5) -> list[list[str]]:
@@ -48,7 +55,11 @@ def gait_table(label: str, series: Sequence[dict], speed: float = 2.0, walking: 
     header = ["hours", "M env steps", *(f"{h} @{speed:g}" for h, _, _ in COLUMNS),
               *(f"{h} @{walking:g}" for h, _, _ in WALKING_COLUMNS)]
     lines = [f"### {label}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(row) + " |" for row in gait_rows(series, speed, walking)]
+    rows = gait_rows(series, speed, walking)
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    if any(OLD_STRIDES in cell for row in rows for cell in row):
+        lines += ["", f"{OLD_STRIDES} evaluated before session 12: every contact onset counted as a touchdown, "
+                  "chatter inside a stance included (today lifts under 0.05 s do not count)."]
     return "\n".join(lines) + "\n"
 
 

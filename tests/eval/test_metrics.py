@@ -16,6 +16,8 @@ from gaitspan.eval.metrics import (
     mean_power,
     stride_frequency,
     summarize,
+    touchdown_asymmetry,
+    touchdowns,
     tracking_error,
     valid_mask,
 )
@@ -138,6 +140,27 @@ def test_stride_frequency_one_hz_and_duty_factor_sixty_percent():
     # Same steps at half the control period is twice as fast.
     valid = np.ones((T, 1), dtype=bool)
     assert stride_frequency(r.contact, valid, dt=0.01) == pytest.approx(2.0)
+
+
+def test_a_lift_shorter_than_0_05_s_inside_a_stance_is_chatter_not_a_touchdown():
+    # 1 s period, 30-step stances; inside each left stance the foot leaves the ground for 1 step (chatter), inside
+    # each right stance for 3 steps (0.06 s: a real lift, so the right foot lands twice per stride).
+    T = 500
+    contact = gait_contact(T, period=50, stance=30, offset=25)
+    t = np.arange(T)
+    contact[(t % 50) == 25, 0, 0] = False
+    right_phase = (t + 25) % 50
+    contact[(right_phase >= 20) & (right_phase < 23), 0, 1] = False
+    valid = np.ones((T, 1), dtype=bool)
+    left, right = touchdowns(contact, valid, DT)
+    assert (left, right) == (10, 20)  # 10 strides in 10 s; the right foot's 3-step lifts count
+    assert stride_frequency(contact, valid, DT) == pytest.approx(30 / (2 * 10.0))
+    assert touchdown_asymmetry(contact, valid, DT) == pytest.approx(1 / 3)  # one foot lands twice: a skip
+    # Every rising edge counted (the metric before session 12): the left chatter doubles its touchdowns.
+    assert tuple(touchdowns(contact, valid, DT, min_lift_s=0.0)) == (20, 20)
+    symmetric = gait_contact(T, period=50, stance=30, offset=25)
+    assert touchdown_asymmetry(symmetric, valid, DT) == 0.0
+    assert np.isnan(touchdown_asymmetry(np.ones((T, 1, 2), dtype=bool), valid, DT))  # never lifts
 
 
 def test_window_start_is_not_a_touchdown():

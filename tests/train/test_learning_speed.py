@@ -172,15 +172,18 @@ def test_plot_writes_a_png_from_synthetic_runs(tmp_path):
 def test_gait_table_has_one_row_per_snapshot_with_the_fast_and_walking_metrics(tmp_path, monkeypatch):
     bench = _bench()
     fast = {"tracking_error": 0.2514, "mean_flight_time": 0.056, "flight_fraction": 0.217, "stride_frequency": 3.16,
-            "duty_factor": 0.41, "mean_power": 529.4, "fall_rate": 0.0}
+            "touchdown_asymmetry": 0.29, "duty_factor": 0.41, "mean_power": 529.4, "fall_rate": 0.0}
+    old = {name: value for name, value in fast.items() if name != "touchdown_asymmetry"}  # cached before session 12
     series = [{"wall_clock_s": 5400.0, "env_steps": 6_600_000, "global_step": 1,
                "metrics": {"2": fast, "0.5": {"tracking_error": 0.177, "mean_flight_time": 0.02}}},
               {"wall_clock_s": 7200.0, "env_steps": 8_000_000, "global_step": 2,
                "metrics": {"2": {"tracking_error": None}, "0.5": {}}}]  # all fell at 2.0: no gait metrics
     table = bench.gait_table("t1", series).splitlines()
     assert table[0] == "### t1" and len(table) == 6  # heading, blank, header, rule, two rows
-    assert table[4] == "| 1.50 | 6.6 | 0.251 | 0.056 | 0.217 | 3.16 | 0.41 | 529 | 0.00 | 0.177 | 0.020 |"
-    assert table[5] == "| 2.00 | 8.0 | " + " | ".join(["-"] * 9) + " |"
+    assert table[4] == "| 1.50 | 6.6 | 0.251 | 0.056 | 0.217 | 3.16 | 0.29 | 0.41 | 529 | 0.00 | 0.177 | 0.020 |"
+    assert table[5] == "| 2.00 | 8.0 | " + " | ".join(["-"] * 10) + " |"
+    marked = bench.gait_table("t1", [dict(series[0], metrics={"2": old, "0.5": {}})]).splitlines()
+    assert "| 3.16\u2020 | - |" in marked[4] and marked[-1].startswith("\u2020 evaluated before session 12")
     summary = {"eval": bench.EvalSet().key(), "targets": dataclasses.asdict(bench.Targets()),
                "runs": [{"label": "t1", "series": series}]}
     monkeypatch.setattr(bench, "plot_learning_speed", lambda runs, path, *a, **k: path)  # the table is under test

@@ -33,6 +33,7 @@ METRIC_LABELS = {
     "mean_forward_velocity": "Forward velocity [m/s]",
     "stride_frequency": "Stride frequency [Hz]",
     "duty_factor": "Duty factor",
+    "touchdown_asymmetry": "Touchdown asymmetry L/R",
     "fall_rate": "Fall rate",
 }
 FRACTION_METRICS = {"flight_fraction", "duty_factor", "fall_rate"}  # drawn on [0, 1] when constant

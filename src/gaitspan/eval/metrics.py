@@ -13,7 +13,8 @@ Metrics (keys of :func:`summarize`):
     mean_flight_time       mean duration of completed aerial phases (0 if none)         [s]
     flight_fraction        fraction of valid steps with no foot in contact              [-]
     n_flight_phases        number of completed aerial phases, all envs                  [-]
-    stride_frequency       touchdowns per foot per second                               [Hz]
+    stride_frequency       touchdowns per foot per second (lifts < 0.05 s are chatter)  [Hz]
+    touchdown_asymmetry    |n_L - n_R| / (n_L + n_R) of the touchdowns (1/3: a skip)    [-]
     duty_factor            fraction of valid steps a foot is in contact (mean of feet)  [-]
     mean_power             mean sum_j |tau_j qdot_j|                                    [W]
     mean_power_std         std over envs of the per-env mean power                      [W]
@@ -161,19 +162,45 @@ def flight_stats(contact: np.ndarray, valid: np.ndarray, dt: float) -> dict[str,
     }
 
 
-def stride_frequency(contact: np.ndarray, valid: np.ndarray, dt: float) -> float:
-    """Touchdowns per foot per second [Hz].
+# A foot off the ground for less than this does not end its stance: at 50 Hz a lift of one or two control steps is
+# contact chatter inside a stance (35 % of the zoo G1's lifts at 2.0 m/s are one step), not a swing, which lasts
+# 0.15 s or more even when running (notes/probes/contact_runs.py).
+MIN_LIFT_S = 0.05
 
-    A touchdown is a contact rising edge at step t whose previous step t-1 is also valid
-    (so the window start and re-contacts after a fall are not touchdowns). Counts are pooled
-    over envs and divided by 2 feet x total valid time.
+
+def touchdowns(contact: np.ndarray, valid: np.ndarray, dt: float, min_lift_s: float = MIN_LIFT_S) -> np.ndarray:
+    """(2,) touchdowns per foot, pooled over envs.
+
+    A touchdown is a contact rising edge at step t whose previous step t-1 is also valid (so the window start and
+    re-contacts after a fall are not touchdowns) and which ends a lift of at least ``min_lift_s`` (`MIN_LIFT_S`):
+    a shorter lift is chatter inside one stance.
     """
-    pair_valid = valid[1:] & valid[:-1]  # (T-1, E)
-    rising = contact[1:] & ~contact[:-1]  # (T-1, E, 2)
-    touchdowns = (rising & pair_valid[..., None]).sum()
+    T = contact.shape[0]
+    off_run = np.zeros(contact.shape[1:], dtype=np.int64)  # (E, feet): consecutive steps off, up to t-1
+    counts = np.zeros(contact.shape[-1], dtype=np.int64)
+    min_steps = min_lift_s / dt - 1e-9
+    for t in range(T):
+        if t > 0:
+            rising = contact[t] & ~contact[t - 1] & (valid[t] & valid[t - 1])[:, None]
+            counts += (rising & (off_run >= min_steps)).sum(axis=0)
+        off_run = np.where(contact[t], 0, off_run + 1)
+    return counts
+
+
+def stride_frequency(contact: np.ndarray, valid: np.ndarray, dt: float, min_lift_s: float = MIN_LIFT_S) -> float:
+    """Touchdowns (`touchdowns`: lifts shorter than ``min_lift_s`` do not count) per foot per second [Hz], pooled
+    over envs and divided by the feet x total valid time."""
     total_time = valid.sum() * dt
     n_feet = contact.shape[-1]
-    return float(touchdowns / (n_feet * total_time)) if total_time > 0 else float("nan")
+    count = touchdowns(contact, valid, dt, min_lift_s).sum()
+    return float(count / (n_feet * total_time)) if total_time > 0 else float("nan")
+
+
+def touchdown_asymmetry(contact: np.ndarray, valid: np.ndarray, dt: float, min_lift_s: float = MIN_LIFT_S) -> float:
+    """|n_L - n_R| / (n_L + n_R) of the two feet's `touchdowns` [-]: 0 when both feet step equally often, 1/3 when
+    one foot lands twice in each stride of the other (a skip); NaN without touchdowns."""
+    n = touchdowns(contact, valid, dt, min_lift_s)
+    return float(abs(n[0] - n[-1]) / n.sum()) if n.sum() > 0 else float("nan")
 
 
 def duty_factor(contact: np.ndarray, valid: np.ndarray) -> float:
@@ -238,6 +265,7 @@ def summarize(rollout: Rollout | Mapping[str, Any], warmup_s: float = 5.0) -> di
         "mean_forward_velocity": mean_forward_velocity(r.base_lin_vel, valid),
         **flight_stats(r.contact, valid, r.dt),
         "stride_frequency": stride_frequency(r.contact, valid, r.dt),
+        "touchdown_asymmetry": touchdown_asymmetry(r.contact, valid, r.dt),
         "duty_factor": duty_factor(r.contact, valid),
         "mean_power": mean_power(r.torque, r.dof_vel, valid),
         "mean_power_std": _per_env_std(p_abs, valid),

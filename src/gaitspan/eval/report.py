@@ -243,7 +243,8 @@ def _table(head: list[str], rows: list[tuple[list[str], str]]) -> str:
 
 
 def metrics_table(results: dict) -> str:
-    cols = [*TABLE_COLUMNS, ("cost_of_transport", "CoT"), ("stride_frequency", "stride_Hz")]
+    cols = [*TABLE_COLUMNS, ("cost_of_transport", "CoT"), ("stride_frequency", "stride_Hz"),
+            ("touchdown_asymmetry", "L/R asym"), ("duty_factor", "duty")]
     rows = []
     for name, r in results.items():
         for s, m in r["sweep"]["metrics"].items():
