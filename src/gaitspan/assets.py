@@ -85,6 +85,11 @@ def zoo_seeds(robot: str, zoo: Path = Path("zoo")) -> list[Path]:
     return sorted(zoo.glob(f"{robot}_seed*/seed.onnx")) if zoo.is_dir() else []
 
 
+def zoo_grown(robot: str, zoo: Path = Path("zoo")) -> list[Path]:
+    """The project's grown policies for ``robot`` in the zoo (``zoo/<robot>_gaitspan*/policy.pt``), sorted."""
+    return sorted(zoo.glob(f"{robot}_gaitspan*/policy.pt")) if zoo.is_dir() else []
+
+
 def cache_dir() -> Path:
     """The user cache folder for assets (honours XDG_CACHE_HOME when it is an absolute path)."""
     xdg = os.environ.get("XDG_CACHE_HOME", "")

@@ -323,6 +323,8 @@ def test_settings_table_shows_the_papers_per_robot_values():
     assert rows["k1_22dof"][1:5] == ["0.58", "0.15", "100K", "8"]
     assert rows["g1_23dof"][1:5] == ["0.75", "0.20", "50K", "4"]
     assert "released" in " ".join(rows["g1_29dof"]) and "released" not in " ".join(rows["k1_22dof"])
+    # The zoo's grown policies (run from the repository root, where zoo/ is): G1-29 has one, K1 none yet.
+    assert rows["g1_29dof"][6] == "zoo/g1_29dof_gaitspan_cpu" and rows["k1_22dof"][6] == "-"
 
 
 @pytest.mark.parametrize(("name", "reference_speed"), [("g1_29dof", 0.74), ("t1_29dof", 0.77)])

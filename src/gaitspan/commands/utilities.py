@@ -45,13 +45,17 @@ class Robots:
 
 
 def robot_settings_table() -> str:
-    """The paper's per-robot settings (h*, d*, training iterations) with the cpu preset's budget and the walking
-    seed each robot grows from, one row per robot."""
-    from gaitspan.assets import released_seed_asset, zoo_seeds
+    """The paper's per-robot settings (h*, d*, training iterations) with the cpu preset's budget, the zoo's grown
+    policy for the robot (its folder, the first if several) and the walking seed each robot grows from, one row per
+    robot."""
+    from gaitspan.assets import released_seed_asset, zoo_grown, zoo_seeds
     from gaitspan.config.grow import PAPER_ITERATIONS, cpu_seconds
     from gaitspan.robots.configs import ROBOTS
 
-    head = f"{'robot':<10} {'h* m':>5} {'d* m':>5} {'paper iters':>11} {'cpu budget':>10}  walking seed"
+    grown = {name: zoo_grown(name) for name in ROBOTS}
+    width = max([len("zoo grown policy"), *(len(str(g[0].parent)) for g in grown.values() if g)])
+    head = (f"{'robot':<10} {'h* m':>5} {'d* m':>5} {'paper iters':>11} {'cpu budget':>10}  "
+            f"{'zoo grown policy':<{width}}  walking seed")
     lines = ["per-robot settings (paper appendix, Robot-specific configurations):", head, "-" * len(head)]
     for name, spec in ROBOTS.items():
         if released_seed_asset(name):
@@ -60,8 +64,9 @@ def robot_settings_table() -> str:
             zoo = zoo_seeds(name)
             seed = f"{zoo[0]} (project)" if zoo else "none: gaitspan train-seed, or --seed-policy"
         iters = PAPER_ITERATIONS[name.split("_")[0]]
+        policy = str(grown[name][0].parent) if grown[name] else "-"
         lines.append(f"{name:<10} {spec.base_height_target:>5.2f} {spec.close_feet_threshold:>5.2f} "
-                     f"{iters // 1000:>10}K {cpu_seconds(name) / 3600:>9.0f} h  {seed}")
+                     f"{iters // 1000:>10}K {cpu_seconds(name) / 3600:>9.0f} h  {policy:<{width}}  {seed}")
     return "\n".join(lines)
 
 
