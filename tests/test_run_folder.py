@@ -133,7 +133,7 @@ def test_resume_under_other_options_is_refused_naming_them_and_the_runs_command(
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     assert main(["grow", "--resume", "--seconds", "60", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and "rewards.hslip-comp-share was 0.5, now 1.0" in err
+    assert err.count("\n") == 0 and "rewards.hslip-comp-share was 0.5, now 1.0" in err and "add --hslip-comp-share 0.5" in err
     assert f"gaitspan grow --hslip-comp-share 0.5 --out {tmp_path}" in err and "--overwrite" in err
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing touched, no lock left
 
@@ -150,3 +150,13 @@ def test_changed_options_ignore_the_budget_and_threads_and_read_old_folders_by_t
     now["rewards"]["hslip_stance_after_flight"] = True  # e.g. a preset whose default changed since
     now["seed"] = 1
     assert changed_options(saved, now) == [("seed", 0, 1), ("rewards.hslip_stance_after_flight", False, True)]
+
+
+def test_the_refusal_names_the_flags_that_restore_each_option():
+    from gaitspan.run_folder import _flag
+
+    assert _flag("rewards.hslip_stance_after_flight", False) == "--no-hslip-stance-after-flight"
+    assert _flag("env.randomization", True) == "--randomization"
+    assert _flag("ppo.symmetry_augmentation", False) == "--ppo.no-symmetry-augmentation"
+    assert _flag("anchor.disabled", ["sa_temporal"]) == "--anchor.disabled sa_temporal"
+    assert _flag("seed", 3) == "--seed 3" and _flag("actor.residual_range", 0.5) == "--residual-range 0.5"

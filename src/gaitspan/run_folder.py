@@ -219,6 +219,24 @@ def check_resumed_options(folder: Path, section: str, now: dict) -> None:
     changes = changed_options(saved[section], now)
     if changes:
         listed = "; ".join(f"{name.replace('_', '-')} was {before!r}, now {value!r}" for name, before, value in changes)
-        raise RunFolderError(f"--resume: {folder} was started with other options ({listed}): resume it with the "
-                             f"options it started with (its command: {saved.get('command', 'see config.json')}), or "
-                             "pass --overwrite to start a new run")
+        restore = " ".join(_flag(name, before) for name, before, _ in changes)
+        raise RunFolderError(f"--resume: {folder} was started with other options ({listed}): add {restore} to resume "
+                             f"it as it started (its command: {saved.get('command', 'see config.json')}), or pass "
+                             "--overwrite to start a new run")
+
+
+# Config parts whose options are flat on the command line (`gaitspan grow --robot`, not --env.robot).
+FLAT_PARTS = ("env.", "rewards.", "actor.")
+
+
+def _flag(name: str, value: object) -> str:
+    """The command-line words that set option ``name`` (a dotted config path) to ``value``."""
+    for part in FLAT_PARTS:
+        name = name.removeprefix(part)
+    flag = "--" + name.replace("_", "-")
+    if isinstance(value, bool):
+        head, _, last = flag.rpartition(".")
+        return flag if value else (f"{head}.no-{last}" if head else "--no-" + flag[2:])
+    if isinstance(value, (list, tuple)):
+        return " ".join([flag, *map(str, value)])
+    return f"{flag} {value}"
