@@ -89,13 +89,15 @@ def test_hslip_comp_share_weights_compression_only():
     assert half["slip_up_reb"].weight == full["slip_up_reb"].weight == pytest.approx(3.6)
 
 
-def test_hslip_stance_after_flight_reaches_every_leg_term():
+def test_hslip_stance_after_flight_is_the_cpu_presets_and_reaches_every_leg_term():
     from gaitspan.rewards.hslip import hslip_reward_terms
 
-    on = hslip_reward_terms(grow("--hslip-stance-after-flight").env_config().rewards.hslip)
-    off = hslip_reward_terms(grow().env_config().rewards.hslip)
+    on = hslip_reward_terms(grow().env_config().rewards.hslip)  # the cpu preset's default
+    off = hslip_reward_terms(grow("--no-hslip-stance-after-flight").env_config().rewards.hslip)
+    paper = hslip_reward_terms(grow("--preset", "paper", "--backend", "cpu").env_config().rewards.hslip)  # as written
     legs = [n for n in on if n.endswith(("_comp", "_reb"))]
     assert len(legs) == 6 and all(on[n].params["after_flight"] and not off[n].params["after_flight"] for n in legs)
+    assert not any(paper[n].params["after_flight"] for n in legs)
 
 
 def test_presets_are_whole_frozen_instances():

@@ -71,7 +71,7 @@ FLAG_COMMANDS = [
     "--preset paper --residual-range 0.5",
     "--tracking-sigma-speed-ref 0 --feet-phase always",
     "--hslip-comp-share 0.5",
-    "--hslip-stance-after-flight",
+    "--no-hslip-stance-after-flight",
     "--preset paper --tracking-sigma-speed-ref 1.0 --feet-phase walking",
     "--terrain mixed --no-randomization --envs 64 --threads 2 --seed 7",
     "--steps 100",

@@ -91,9 +91,11 @@ class GrowRewards:
     hslip_comp_share: float = 1.0
     """H-SLIP compression weight per level as a share of the table's W_x (rebound keeps W_x): below 1, a stance
     leg that shortens without lengthening again before lift-off earns less than one that rebounds."""
-    hslip_stance_after_flight: bool = False
-    """H-SLIP compression and rebound count only in stances that began from a flight phase: the paper's terms pay
-    leg-length change in every stance, so per second they pay cadence, and a fast shuffle earns them like a run."""
+    hslip_stance_after_flight: bool = True
+    """H-SLIP compression and rebound count only in stances that began from a flight phase (cpu preset; paper: off,
+    the table as written). The paper's terms pay leg-length change in every stance, so per second they pay cadence,
+    and a fast shuffle earns them like a run: under them the T1 shuffled, under this it runs
+    (notes/DESIGN-NOTES.md, "One preset for every body")."""
 
     def __post_init__(self) -> None:
         check_term_names("task", "--task-disabled", self.task_disabled)
@@ -291,7 +293,7 @@ PRESETS: dict[str, Grow] = {
     "paper": Grow(
         preset="paper", algo="fastsac",
         env=GrowEnv(envs=4096, backend="auto", terrain="mixed"),
-        rewards=GrowRewards(tracking_sigma_speed_ref=0.0, feet_phase="always"),
+        rewards=GrowRewards(tracking_sigma_speed_ref=0.0, feet_phase="always", hslip_stance_after_flight=False),
         actor=GrowActor(residual_range=None, residual_range_run=None, residual_log_std_init=None,
                         residual_hidden_dims=(512, 256, 128)),
         ppo=ppo_preset("paper"), fastsac=fastsac_preset("paper"),
