@@ -252,7 +252,8 @@ def test_real_snapshots_evaluate_once_on_the_same_fixed_eval_set(tmp_path):
     assert on_disk["eval"]["envs"] == 2 and len(on_disk["series"]) == 3
     summary = bench.collect([run], ["grown"], eval_set)  # from the cache: nothing is evaluated again
     written = bench.write_outputs(summary, tmp_path / "out")
-    assert [p.name for p in written] == ["learning_speed.json", "learning_speed.png", "learning_speed_steps.png"]
+    assert [p.name for p in written] == ["learning_speed.json", "gait_table.md", "learning_speed.png",
+                                          "learning_speed_steps.png"]
     out = json.loads(written[0].read_text())
     assert out["runs"][0]["label"] == "grown" and len(out["runs"][0]["series"]) == 3
     assert out["runs"][0]["seed_baseline"]["metrics"] == cache["seed_baseline"]["metrics"]
