@@ -33,7 +33,10 @@ def growth_rollout(steps: int = STEPS, envs: int = ENVS) -> dict[str, np.ndarray
     with tempfile.TemporaryDirectory() as out:
         cfg = replaced(Grow(), {"seed": 0, "torch_threads": 1, "steps": steps, "progress": False,
                                 "snapshot_minutes": 0.0, "summary": False, "out": Path(out),
-                                "env": {"robot": "g1_29dof", "envs": envs, "threads": 1}}).resolved()
+                                "env": {"robot": "g1_29dof", "envs": envs, "threads": 1},
+                                # recorded before stance-after-flight joined the cpu preset (session 12): the
+                                # recording pins the reading it was made with; test_hslip covers the new one
+                                "rewards": {"hslip_stance_after_flight": False}}).resolved()
         # As run_grow builds a run.
         seed_everything(cfg.seed)
         agent_cfg, runner_cls = cfg.learner, runner_class(cfg.algo)
