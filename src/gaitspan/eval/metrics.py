@@ -190,17 +190,22 @@ def touchdowns(contact: np.ndarray, valid: np.ndarray, dt: float, min_lift_s: fl
 def stride_frequency(contact: np.ndarray, valid: np.ndarray, dt: float, min_lift_s: float = MIN_LIFT_S) -> float:
     """Touchdowns (`touchdowns`: lifts shorter than ``min_lift_s`` do not count) per foot per second [Hz], pooled
     over envs and divided by the feet x total valid time."""
+    return _stride_frequency(touchdowns(contact, valid, dt, min_lift_s), valid, dt)
+
+
+def _stride_frequency(counts: np.ndarray, valid: np.ndarray, dt: float) -> float:
     total_time = valid.sum() * dt
-    n_feet = contact.shape[-1]
-    count = touchdowns(contact, valid, dt, min_lift_s).sum()
-    return float(count / (n_feet * total_time)) if total_time > 0 else float("nan")
+    return float(counts.sum() / (counts.size * total_time)) if total_time > 0 else float("nan")
 
 
 def touchdown_asymmetry(contact: np.ndarray, valid: np.ndarray, dt: float, min_lift_s: float = MIN_LIFT_S) -> float:
     """|n_L - n_R| / (n_L + n_R) of the two feet's `touchdowns` [-]: 0 when both feet step equally often, 1/3 when
     one foot lands twice in each stride of the other (a skip); NaN without touchdowns."""
-    n = touchdowns(contact, valid, dt, min_lift_s)
-    return float(abs(n[0] - n[-1]) / n.sum()) if n.sum() > 0 else float("nan")
+    return _touchdown_asymmetry(touchdowns(contact, valid, dt, min_lift_s))
+
+
+def _touchdown_asymmetry(counts: np.ndarray) -> float:
+    return float(abs(counts[0] - counts[-1]) / counts.sum()) if counts.sum() > 0 else float("nan")
 
 
 def duty_factor(contact: np.ndarray, valid: np.ndarray) -> float:
@@ -259,13 +264,14 @@ def summarize(rollout: Rollout | Mapping[str, Any], warmup_s: float = 5.0) -> di
     valid = valid_mask(r.fallen, r.dt, warmup_s)
     err = np.linalg.norm(r.cmd[..., :2] - r.base_lin_vel[..., :2], axis=-1)
     p_abs = np.abs(joint_power(r.torque, r.dof_vel)).sum(axis=-1)
+    counts = touchdowns(r.contact, valid, r.dt)  # once: both stride metrics read it
     out = {
         "tracking_error": tracking_error(r.cmd, r.base_lin_vel, valid),
         "tracking_error_std": _per_env_std(err, valid),
         "mean_forward_velocity": mean_forward_velocity(r.base_lin_vel, valid),
         **flight_stats(r.contact, valid, r.dt),
-        "stride_frequency": stride_frequency(r.contact, valid, r.dt),
-        "touchdown_asymmetry": touchdown_asymmetry(r.contact, valid, r.dt),
+        "stride_frequency": _stride_frequency(counts, valid, r.dt),
+        "touchdown_asymmetry": _touchdown_asymmetry(counts),
         "duty_factor": duty_factor(r.contact, valid),
         "mean_power": mean_power(r.torque, r.dof_vel, valid),
         "mean_power_std": _per_env_std(p_abs, valid),
